@@ -1,0 +1,13 @@
+"""jaxtyre: a differentiable in-plane tyre simulator in JAX.
+
+Float64 is switched on at import: stiffnesses span 1 to 1e8 and the
+identification loss compares forces of order 1e3 N to within 1e-3 N.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from .params import TyreParams, QuarterCarParams, PARAM_NAMES, QUARTER_CAR_NAMES  # noqa: E402
+
+__all__ = ["TyreParams", "QuarterCarParams", "PARAM_NAMES", "QUARTER_CAR_NAMES"]

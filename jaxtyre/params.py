@@ -1,0 +1,146 @@
+"""Parameter objects: the tyre (rigid ring + tread mass) and the quarter car.
+
+Every field is a scalar in SI units. The objects are `equinox.Module`s, so they
+are pytrees: `jax.vmap` over a population of parameter sets is `jax.vmap` over a
+`TyreParams` whose leaves carry a leading population axis.
+
+Names follow the public contract (design.md). Rim to ring, in the wheel plane:
+
+| name | unit | meaning |
+|---|---|---|
+| `k_x`, `c_x` | N/m, N s/m | longitudinal sidewall spring and damper (rim to ring) |
+| `k_z`, `c_z` | N/m, N s/m | vertical sidewall spring and damper (rim to ring) |
+| `k_theta`, `c_theta` | N m/rad, N m s/rad | torsional sidewall spring and damper (rim to ring) |
+| `k_vr`, `c_vr` | N/m, N s/m | radial residual spring and damper (ring to tread mass) |
+| `k_cr`, `c_cr` | N/m, N s/m | circumferential residual spring and damper (ring to tread mass) |
+| `m_rim`, `i_rim` | kg, kg m^2 | rim side: rim + beads + half the sidewalls |
+| `m_ring`, `i_ring` | kg, kg m^2 | rigid ring: belt + half the sidewalls + tread outside the patch |
+| `m_tread` | kg | tread mass element: the tread inside the contact patch |
+| `r_eff` | m | effective rolling radius (free rolling: spin = V / r_eff) |
+| `r_free` | m | unloaded radius |
+| `a_half` | m | contact half length at the nominal load |
+| `a_e`, `b_e`, `c_e` | m, m, - | elliptical cam half length, half height, exponent |
+| `l_s` | m | distance between the two cams of the tandem follower |
+
+Extensions of the contract (documented in the README):
+
+| name | unit | meaning |
+|---|---|---|
+| `k_contact`, `c_contact` | N/m, N s/m | unilateral tread-road contact penalty (normal); tangential bristle stiffness is `k_contact / 3` |
+| `mu` | - | tread-road friction coefficient |
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+
+#: The contract's names, in the order of the seed paper (the ten couplings first).
+COUPLING_NAMES = (
+    "k_x", "c_x", "k_z", "c_z", "k_theta", "c_theta", "k_vr", "c_vr", "k_cr", "c_cr",
+)
+INERTIA_NAMES = ("m_rim", "i_rim", "m_ring", "i_ring", "m_tread")
+GEOMETRY_NAMES = ("r_eff", "r_free", "a_half")
+CAM_NAMES = ("a_e", "b_e", "c_e", "l_s")
+CONTACT_NAMES = ("k_contact", "c_contact", "mu")
+PARAM_NAMES = COUPLING_NAMES + INERTIA_NAMES + GEOMETRY_NAMES + CAM_NAMES + CONTACT_NAMES
+
+#: Quarter-car names: sprung mass, suspension spring and damper, and the whole
+#: unsprung mass (axle + rim + tyre; the rim body of the tyre model gets what is
+#: left after the ring and tread masses).
+QUARTER_CAR_NAMES = ("m_body", "k_susp", "c_susp", "m_unsprung")
+
+#: Parameters that may be zero (dampers, friction); all others must be > 0.
+MAY_BE_ZERO = frozenset(
+    ("c_x", "c_z", "c_theta", "c_vr", "c_cr", "c_contact", "mu", "c_susp")
+)
+
+
+class TyreParams(eqx.Module):
+    """Rigid ring + tread mass tyre, in-plane. All fields SI scalars (see module doc)."""
+
+    k_x: float
+    c_x: float
+    k_z: float
+    c_z: float
+    k_theta: float
+    c_theta: float
+    k_vr: float
+    c_vr: float
+    k_cr: float
+    c_cr: float
+    m_rim: float
+    i_rim: float
+    m_ring: float
+    i_ring: float
+    m_tread: float
+    r_eff: float
+    r_free: float
+    a_half: float
+    a_e: float
+    b_e: float
+    c_e: float
+    l_s: float
+    k_contact: float
+    c_contact: float
+    mu: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {n: float(getattr(self, n)) for n in PARAM_NAMES}
+
+    def replace(self, **changes) -> "TyreParams":
+        """A copy with some fields changed (names checked)."""
+        unknown = set(changes) - set(PARAM_NAMES)
+        if unknown:
+            raise ValueError(f"unknown tyre parameter(s): {sorted(unknown)}")
+        d = {n: getattr(self, n) for n in PARAM_NAMES}
+        d.update(changes)
+        return TyreParams(**d)
+
+    @staticmethod
+    def from_dict(d: dict) -> "TyreParams":
+        return TyreParams(**{n: d[n] for n in PARAM_NAMES})
+
+
+class QuarterCarParams(eqx.Module):
+    """Quarter car: sprung mass on a linear spring and damper above the wheel."""
+
+    m_body: float  # kg, sprung mass of this corner
+    k_susp: float  # N/m, suspension spring at the wheel
+    c_susp: float  # N s/m, suspension damper at the wheel
+    m_unsprung: float  # kg, axle + rim + tyre
+
+    def to_dict(self) -> dict[str, float]:
+        return {n: float(getattr(self, n)) for n in QUARTER_CAR_NAMES}
+
+    def replace(self, **changes) -> "QuarterCarParams":
+        d = self.to_dict()
+        d.update(changes)
+        return QuarterCarParams(**d)
+
+
+def check_value(name: str, value) -> float:
+    """Validate one parameter value; raise ValueError naming the value and the rule."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"parameter {name} = {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise ValueError(f"parameter {name} = {value!r} must be finite")
+    if name in MAY_BE_ZERO:
+        if v < 0:
+            raise ValueError(f"parameter {name} = {v:g} must be >= 0")
+    elif v <= 0:
+        raise ValueError(f"parameter {name} = {v:g} must be > 0")
+    if name == "mu" and v > 5:
+        raise ValueError(f"parameter mu = {v:g} must be <= 5 (friction coefficient)")
+    return v
+
+
+def stack(params_list):
+    """Stack a list of parameter objects into one with a leading batch axis."""
+    import jax
+
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *params_list)
