@@ -1,0 +1,107 @@
+"""Integration with diffrax; outputs sampled on a uniform grid like a measurement.
+
+`make_simulator(...)` is a factory (in the manner of jax-md's `simulate.nve`): it
+fixes everything static (rig, model configuration, duration, sampling, solver)
+and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed,
+`jax.vmap`-ed over a population of parameter sets and differentiated.
+
+Solver choice (measured, see the README): a fixed-step 5th-order Tsitouras
+Runge-Kutta (`diffrax.Tsit5` with `ConstantStepSize`) at `dt = 2.5e-5` s. Under
+`vmap`, an adaptive controller advances every member with the same number of
+steps as the slowest one and pays for rejected steps and the controller logic, so a
+fixed step that is stable for the stiffest plausible member is cheaper; the
+tight-tolerance adaptive solve is kept as the accuracy reference.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .models.rigid_ring import Couplings
+
+DEFAULT_DT = 2.5e-5  # s
+DEFAULT_SAMPLE_RATE = 2000.0  # Hz
+
+
+class Solver(eqx.Module):
+    """How to integrate: `kind` is "fixed" (step `dt`) or "adaptive" (PID, `rtol`, `atol`)."""
+
+    kind: str = eqx.field(static=True, default="fixed")
+    dt: float = eqx.field(static=True, default=DEFAULT_DT)
+    rtol: float = eqx.field(static=True, default=1e-8)
+    atol: float = eqx.field(static=True, default=1e-10)
+    max_steps: int = eqx.field(static=True, default=2_000_000)
+
+
+class Trace(NamedTuple):
+    """Sampled outputs (1-D arrays over time; SI units). `ok` is False if the solve failed."""
+
+    t: jnp.ndarray  # s
+    x: jnp.ndarray  # m, distance travelled by the wheel centre
+    Fx: jnp.ndarray  # N, longitudinal force of the tyre on the axle, + forward
+    Fz: jnp.ndarray  # N, vertical force of the tyre on the axle (the wheel load), + up
+    Fz_road: jnp.ndarray  # N, normal contact force road on tread
+    z_axle: jnp.ndarray  # m, axle height change from static (0 for the fixed axle)
+    az_axle: jnp.ndarray  # m/s^2, axle vertical acceleration (kinematic: gravity removed)
+    z_body: jnp.ndarray  # m, body height change from static
+    az_body: jnp.ndarray  # m/s^2
+    ok: jnp.ndarray  # bool scalar
+
+
+def sample_times(duration: float, sample_rate: float):
+    n = int(round(duration * sample_rate)) + 1
+    return jnp.linspace(0.0, duration, n)
+
+
+def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE,
+                   solver: Solver = Solver()):
+    """Build `run(p, qc, road) -> Trace` for a rig, a model configuration and a solver.
+
+    `p`: `TyreParams`; `qc`: `QuarterCarParams` or None (fixed axle); `road`: the
+    `EffectiveRoad` tables. Pure and traceable: jit, vmap and grad it.
+    """
+    ts = sample_times(duration, sample_rate)
+
+    def run(p, qc, road) -> Trace:
+        p = cfg.apply(p)
+        y0, setup = rig.initial(p, qc)
+
+        def vector_field(t, y, args):
+            dy, _ = rig.rhs(t, y, p, cfg, road, setup, qc)
+            return dy
+
+        term = diffrax.ODETerm(vector_field)
+        if solver.kind == "fixed":
+            controller = diffrax.ConstantStepSize()
+            max_steps = int(duration / solver.dt) + 10
+        else:
+            controller = diffrax.PIDController(rtol=solver.rtol, atol=solver.atol)
+            max_steps = solver.max_steps
+        sol = diffrax.diffeqsolve(
+            term, diffrax.Tsit5(), 0.0, duration, solver.dt, y0,
+            saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
+            max_steps=max_steps, throw=False,
+        )
+        return _outputs(rig, cfg, p, qc, road, setup, ts, sol.ys, sol.result == diffrax.RESULTS.successful)
+
+    return run
+
+
+def _outputs(rig, cfg, p, qc, road, setup, ts, ys, ok) -> Trace:
+    def at(t, y):
+        dy, f = rig.rhs(t, y, p, cfg, road, setup, qc)
+        return dy, f, rig.rim(t, y, setup)
+
+    dys, fs, rims = jax.vmap(at)(ts, ys)
+    z_axle = ys.rig.z_r - setup.z_axle0
+    az_axle = dys.rig.vz_r
+    z_body = ys.rig.z_s - setup.z_body0
+    az_body = dys.rig.vz_s
+    fx, fz = fs.fx_rim, fs.fz_rim
+    ok = ok & jnp.all(jnp.isfinite(fx)) & jnp.all(jnp.isfinite(fz))
+    return Trace(ts, rims.x - rims.x[0], fx, fz, fs.f_n, z_axle, az_axle, z_body, az_body, ok)
