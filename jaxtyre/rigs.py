@@ -61,10 +61,11 @@ class FixedAxle(eqx.Module):
     speed: float  # m/s
     load: float  # N, static F_z
     x_start: float  # m, rim position at t = 0
+    z_road0: float = 0.0  # m, road height under the wheel at t = 0
     name: str = eqx.field(static=True, default="fixed-axle")
 
     def initial(self, p: TyreParams, qc=None):
-        y, z_r = static_state(p, self.load, self.speed)
+        y, z_r = static_state(p, self.load, self.speed, self.z_road0)
         zero = jnp.zeros_like(z_r)
         return State(y, RigState(z_r, zero, zero, zero)), Setup(z_r, zero)
 
@@ -84,6 +85,7 @@ class QuarterCar(eqx.Module):
     speed: float  # m/s
     load: float  # N, static wheel load on the road (= (m_body + m_unsprung) g); informative
     x_start: float  # m
+    z_road0: float = 0.0  # m
     name: str = eqx.field(static=True, default="quarter-car")
 
     @staticmethod
@@ -93,7 +95,7 @@ class QuarterCar(eqx.Module):
 
     def initial(self, p: TyreParams, qc: QuarterCarParams):
         fz0 = (qc.m_body + self.rim_mass(p, qc)) * G  # the rim carries body and rim weight
-        y, z_r = static_state(p, fz0, self.speed)
+        y, z_r = static_state(p, fz0, self.speed, self.z_road0)
         z_s = z_r + 0.0  # body reference height: displacements are what matters
         zero = jnp.zeros_like(z_r)
         return State(y, RigState(z_r, zero, z_s, zero)), Setup(z_r, z_s)
@@ -117,9 +119,9 @@ class QuarterCar(eqx.Module):
         return State(dy, dr), f
 
 
-def make_rig(name: str, speed: float, load: float, x_start: float):
+def make_rig(name: str, speed: float, load: float, x_start: float, z_road0: float = 0.0):
     if name == "fixed-axle":
-        return FixedAxle(speed, load, x_start)
+        return FixedAxle(speed, load, x_start, z_road0)
     if name == "quarter-car":
-        return QuarterCar(speed, load, x_start)
+        return QuarterCar(speed, load, x_start, z_road0)
     raise ValueError(f"rig '{name}' is unknown: choose one of {', '.join(RIG_NAMES)}")

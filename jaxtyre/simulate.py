@@ -6,7 +6,7 @@ and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed
 `jax.vmap`-ed over a population of parameter sets and differentiated.
 
 Solver choice (measured, see the README): a fixed-step 5th-order Tsitouras
-Runge-Kutta (`diffrax.Tsit5` with `ConstantStepSize`) at `dt = 2.5e-5` s. Under
+Runge-Kutta (`diffrax.Tsit5` with `ConstantStepSize`) at `dt = 5e-5` s. Under
 `vmap`, an adaptive controller advances every member with the same number of
 steps as the slowest one and pays for rejected steps and the controller logic, so a
 fixed step that is stable for the stiffest plausible member is cheaper; the
@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from .models.rigid_ring import Couplings
 
-DEFAULT_DT = 2.5e-5  # s
+DEFAULT_DT = 5.0e-5  # s
 DEFAULT_SAMPLE_RATE = 2000.0  # Hz
 
 
@@ -59,17 +59,20 @@ def sample_times(duration: float, sample_rate: float):
 
 
 def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE,
-                   solver: Solver = Solver()):
+                   solver: Solver = Solver(), initial=None, return_states: bool = False):
     """Build `run(p, qc, road) -> Trace` for a rig, a model configuration and a solver.
 
     `p`: `TyreParams`; `qc`: `QuarterCarParams` or None (fixed axle); `road`: the
     `EffectiveRoad` tables. Pure and traceable: jit, vmap and grad it.
+    `initial(p, qc) -> (State, Setup)` replaces the rig's static start (tests use it);
+    with `return_states` the function returns `(Trace, states)`.
     """
     ts = sample_times(duration, sample_rate)
+    start = rig.initial if initial is None else initial
 
     def run(p, qc, road) -> Trace:
         p = cfg.apply(p)
-        y0, setup = rig.initial(p, qc)
+        y0, setup = start(p, qc)
 
         def vector_field(t, y, args):
             dy, _ = rig.rhs(t, y, p, cfg, road, setup, qc)
@@ -87,7 +90,8 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
             saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
             max_steps=max_steps, throw=False,
         )
-        return _outputs(rig, cfg, p, qc, road, setup, ts, sol.ys, sol.result == diffrax.RESULTS.successful)
+        trace = _outputs(rig, cfg, p, qc, road, setup, ts, sol.ys, sol.result == diffrax.RESULTS.successful)
+        return (trace, sol.ys) if return_states else trace
 
     return run
 
