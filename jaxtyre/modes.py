@@ -1,10 +1,14 @@
 r"""Modal frequencies of the linearised tyre (Jacobian by `jax.jacfwd`).
 
 The state equation $\dot y = f(y)$ is linearised at an equilibrium, $A = \partial f/\partial y$,
-and each complex pair of eigenvalues $\lambda = -\zeta\omega_n \pm i\omega_n\sqrt{1-\zeta^2}$
-is one mode: undamped natural frequency $\omega_n/2\pi = |\lambda|/2\pi$ (Hz), damping ratio
-$\zeta = -\mathrm{Re}\,\lambda/|\lambda|$. Real eigenvalues (the first-order bristle state,
-rigid-body drift) are not modes and are left out.
+once with every damper removed ($A_0$) and once as it is ($A$). Each imaginary pair
+$\pm i\omega_k$ of $A_0$ is a mode with natural frequency $\omega_k / 2\pi$ (Hz, the
+MF-Swift convention: FREQ_LONG is $\sqrt{c/m}/2\pi$). Its damping ratio is the first-order
+perturbation of that eigenvalue by the dampers,
+$\zeta_k = -\mathrm{Re}\,\frac{w_k^H (A - A_0) v_k}{w_k^H v_k} / \omega_k$ with $v_k, w_k$ the right
+and left eigenvectors (exact to first order in the damping; heavily damped modes such as
+the tread's are approximate). Real eigenvalues (the first-order bristle state, rigid-body
+drift) are not modes and are left out.
 
 Two conditions:
 
@@ -85,15 +89,22 @@ def linearise(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0):
     return a, [names[i] for i in keep]
 
 
+DAMPERS = ("c_x", "c_z", "c_theta", "c_vr", "c_cr", "c_contact")
+
+
 def modes(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0) -> list[dict]:
     """The modes of one condition, sorted by frequency (see the module docstring)."""
-    a, names = linearise(p, cfg, condition, load)
-    lam, vec = np.linalg.eig(a)
+    a0, names = linearise(p.replace(**{n: 0.0 for n in DAMPERS}), cfg, condition, load)
+    a, _ = linearise(p, cfg, condition, load)
+    lam, vec = np.linalg.eig(a0)
+    lam_t, vec_t = np.linalg.eig(a0.T)  # left eigenvectors: w^H = u^T
     out = []
     for k in np.argsort(np.abs(lam)):
-        if lam[k].imag <= 1e-9 * max(1.0, abs(lam[k])):
+        if lam[k].imag <= 1e-6 * max(1.0, abs(lam[k])):
             continue  # real eigenvalue, or the lower half of a pair
         v = vec[:, k]
+        u = vec_t[:, int(np.argmin(np.abs(lam_t - lam[k])))]
+        d_lam = (u @ (a - a0) @ v) / (u @ v)
         energy = {}
         for i, n in enumerate(names):
             if n in _CARRIERS:
@@ -105,8 +116,7 @@ def modes(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0) -> l
         out.append({
             "name": next(iter(share)),
             "frequency_hz": float(wn / (2 * np.pi)),
-            "damped_frequency_hz": float(lam[k].imag / (2 * np.pi)),
-            "damping_ratio": float(-lam[k].real / wn),
+            "damping_ratio": float(-d_lam.real / wn),
             "energy_share": {lbl: round(s, 4) for lbl, s in share.items() if s > 1e-4},
         })
     return out

@@ -168,7 +168,9 @@ def tyre_forces(p: TyreParams, y: TyreState, rim: RimMotion, road) -> TyreForces
     f_n = jnp.where(in_contact, jnp.maximum(p.k_contact * pen + p.c_contact * pen_dot, 0.0), 0.0)
     k_t = TANGENTIAL_RATIO * p.k_contact
     f_lim = p.mu * f_n
-    f_t = -jnp.clip(k_t * y.s, -f_lim, f_lim)
+    # `where`, not just the clip: at s = 0 with no contact the clip's limits meet and
+    # its derivative (a tie of min/max) would be 1/4, a spurious stiffness in `modes`
+    f_t = jnp.where(in_contact, -jnp.clip(k_t * y.s, -f_lim, f_lim), 0.0)
     excess = jnp.maximum(jnp.abs(y.s) - f_lim / k_t, 0.0)
     s_dot = y.v_t - jnp.sign(y.s) * excess / TAU_SLIDE
     return TyreForces(fx, fz, m, f_vr, f_cr, f_n, f_t, tan_beta, u_dot, s_dot, pen)

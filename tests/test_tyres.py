@@ -1,0 +1,391 @@
+"""Tests of jaxtyre.tyres (built-in tyres) and jaxtyre.paramfile (TOML I/O)."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from jaxtyre import tyres
+from jaxtyre.paramfile import apply_overrides, load_params_file, write_params_file
+from jaxtyre.params import PARAM_NAMES, QUARTER_CAR_NAMES, QuarterCarParams, TyreParams, check_value
+from jaxtyre.tyres import FREY, TNO, VAN, TYRE_NAMES, quarter_car, tyre
+
+FREY_LOAD = 5778.0
+TNO_LOAD = 4000.0
+VAN_LOAD = 1145 * 9.81 / 2
+
+
+def rel(x, y):
+    return abs(x - y) / abs(y)
+
+
+# --------------------------------------------------------------------------
+# small relations against hand-computed values
+# --------------------------------------------------------------------------
+
+
+def test_mfswift_belt_stiffness_by_hand():
+    # (2 pi 76.63 Hz)^2 x 7.698 kg; (2 pi 67.73 Hz)^2 x 0.4889 kg m^2
+    assert rel(tyres.mfswift_belt_stiffness(76.63, 7.698), 1.784577e6) < 1e-6
+    assert rel(tyres.mfswift_belt_stiffness(67.73, 0.4889), 8.854049e4) < 1e-6
+    assert tyres.mfswift_belt_stiffness(1 / (2 * math.pi), 3.0) == pytest.approx(3.0)
+
+
+def test_damper_from_ratio_by_hand():
+    # 2 x 0.05 x sqrt(1e6 N/m x 4 kg) = 0.1 x 2000
+    assert tyres.damper_from_ratio(0.05, 1e6, 4.0) == pytest.approx(200.0, rel=1e-15)
+
+
+def test_series_relations_by_hand():
+    assert tyres.series(2.0, 2.0) == pytest.approx(1.0)
+    assert tyres.series(3.0, 6.0) == pytest.approx(2.0)
+    assert tyres.series_residual(2.0, 3.0) == pytest.approx(6.0)
+    with pytest.raises(ValueError, match="must exceed the total"):
+        tyres.series_residual(2.0, 1.5)
+
+
+def test_mfswift_contact_half_length_by_hand():
+    # rho/R0 = 0.04: a = 0.3135 (0.7308 x 0.04 + 0.6715 x 0.2) = 0.3135 x 0.163532
+    a = tyres.mfswift_contact_half_length(0.04 * 0.3135, 0.3135, 0.6715, 0.7308)
+    assert a == pytest.approx(0.0512673, rel=1e-6)
+
+
+def test_contact_half_length_from_pressure_and_fraction_by_hand():
+    # 4000 N / (2e5 Pa x 0.2 m) = 0.1 m contact length, a = 0.05 m
+    assert tyres.contact_half_length_from_pressure(4000.0, 2e5, 0.2) == pytest.approx(0.05)
+    assert tyres.contact_fraction(0.05, 0.5) == pytest.approx(0.1 / math.pi)
+
+
+def test_rolling_radius_radial_by_hand():
+    assert tyres.rolling_radius_radial(0.3, 0.03) == pytest.approx(0.29)
+
+
+# --------------------------------------------------------------------------
+# frey_ps2
+# --------------------------------------------------------------------------
+
+
+def test_frey_r_eff_from_revs_per_mile():
+    p = tyre("frey_ps2", FREY_LOAD)
+    assert abs(p.r_eff - 0.3292) < 1e-4  # the stated R_eff
+    assert p.r_free == pytest.approx(0.67818 / 2)
+
+
+def test_frey_pressure_is_29_psi():
+    assert FREY.pressure == pytest.approx(199.9e3, abs=50)  # stated to 0.1 kPa
+
+
+def test_frey_contact_half_length_at_589_kg():
+    p = tyre("frey_ps2", FREY_LOAD)
+    assert rel(p.a_half, 0.079) < 0.02
+    # a = load / (p w) / 2 scales linearly with load
+    assert tyre("frey_ps2", 2 * FREY_LOAD).a_half == pytest.approx(2 * p.a_half)
+
+
+def test_frey_masses_sum_to_rim_plus_tyre():
+    p = tyre("frey_ps2", FREY_LOAD)
+    rim_plus_tyre = 17.330 + 2.252 + 1.798 + 5.871 + 1.993  # kg, the weighed pieces
+    assert p.m_rim + p.m_ring + p.m_tread == pytest.approx(rim_plus_tyre, rel=1e-12)
+    f = 2 * p.a_half / (2 * math.pi * p.r_eff)
+    assert p.m_tread == pytest.approx(f * 1.993)
+    assert p.m_rim == pytest.approx(17.330 + 2.252 + 1.798 / 2)
+    assert p.i_rim == pytest.approx(0.725 + 0.148 + 0.155 / 2)
+    assert p.i_ring == pytest.approx(0.632 + 0.155 / 2 + (1 - f) * 0.222)
+
+
+def test_frey_stiffness_and_time_constants_as_given():
+    p = tyre("frey_ps2", FREY_LOAD)
+    assert (p.k_z, p.k_x, p.k_theta, p.k_vr, p.k_cr) == (261347.0, 1354447.0, 60057.0, 1775149.0, 2692900.0)
+    assert p.c_z / p.k_z == pytest.approx(0.0008)
+    assert p.c_x / p.k_x == pytest.approx(0.0010)
+    assert p.c_theta / p.k_theta == pytest.approx(0.0012)
+    assert p.c_vr / p.k_vr == pytest.approx(0.0010)
+    assert p.c_cr / p.k_cr == pytest.approx(0.0010)
+
+
+def test_frey_quarter_car_lexus():
+    qc = quarter_car("frey_ps2", FREY_LOAD)
+    assert qc.k_susp == pytest.approx(31675.0)  # stated mean of 29.4, 28.6, 34.1, 34.6 kN/m
+    assert qc.c_susp == pytest.approx(2950.0)  # stated mean of 1400 and 4500 N s/m
+    assert qc.m_unsprung == 53.0
+    assert qc.m_body == pytest.approx(FREY_LOAD / 9.81 - 53.0)
+    assert quarter_car("tno_205_60r15", TNO_LOAD) is None
+    assert quarter_car("van_225_70r15c", VAN_LOAD) is None
+    with pytest.raises(ValueError, match="m_body"):
+        quarter_car("frey_ps2", 100.0)  # 10 kg < 53 kg unsprung
+
+
+# --------------------------------------------------------------------------
+# tno_205_60r15
+# --------------------------------------------------------------------------
+
+
+def test_tno_series_relations_recover_file_stiffnesses():
+    p = tyre("tno_205_60r15", TNO_LOAD)
+    # vertical: sidewall, residual and contact penalty in series
+    assert 1 / (1 / p.k_z + 1 / p.k_vr + 1 / p.k_contact) == pytest.approx(209651.5, rel=1e-12)
+    # longitudinal, rim locked: sidewall x, ring rotation (r^2/k_theta), residual, contact bristle
+    compliance = 1 / p.k_x + p.r_eff**2 / p.k_theta + 1 / p.k_cr + 3 / p.k_contact
+    assert 1 / compliance == pytest.approx(381913.4, rel=1e-12)
+
+
+def test_tno_geometry_and_masses():
+    p = tyre("tno_205_60r15", TNO_LOAD)
+    rho = 4000.0 / 209651.5
+    assert p.a_half == pytest.approx(0.3135 * (0.7308 * rho / 0.3135 + 0.6715 * math.sqrt(rho / 0.3135)))
+    assert p.a_half == pytest.approx(0.065876, rel=1e-5)
+    assert p.r_free == 0.3135
+    assert p.r_eff == pytest.approx(0.3135 - rho / 3)
+    f = 2 * p.a_half / (2 * math.pi * 0.3135)
+    assert p.m_tread == pytest.approx(f * 7.698)
+    assert p.m_ring + p.m_tread == pytest.approx(7.698)
+    assert p.m_rim + p.m_ring + p.m_tread == pytest.approx(9.3)  # whole tyre MASS
+    assert p.i_ring + p.m_tread * 0.3135**2 == pytest.approx(0.4889)  # BELT_IYY kept
+    assert p.i_rim == pytest.approx(0.736 - 0.4889)
+    assert p.mu == 1.0422  # PDX1
+
+
+def test_tno_damping():
+    p = tyre("tno_205_60r15", TNO_LOAD)
+    assert p.c_z == pytest.approx(2 * 0.04881 * math.sqrt(p.k_z * 7.698))
+    assert p.c_x == pytest.approx(2 * 0.04881 * math.sqrt(p.k_x * 7.698))
+    assert p.c_theta == pytest.approx(2 * 0.05157 * math.sqrt(p.k_theta * 0.4889))
+    assert p.c_vr == pytest.approx(0.002 * p.k_vr)
+    assert p.c_cr == pytest.approx(0.002 * p.k_cr)
+
+
+def _vertical_frequencies(p):
+    m = np.diag([p.m_ring, p.m_tread])
+    k = np.array([[p.k_z + p.k_vr, -p.k_vr], [-p.k_vr, p.k_vr]])
+    return np.sqrt(scipy.linalg.eigh(k, m, eigvals_only=True)) / (2 * math.pi)
+
+
+def _inplane_labelled(p):
+    """Independent build: q = (x_ring, theta_ring, x_tread); k_cr stretches by
+    x_tread - (x_ring - r theta_ring). Returns (f_x-dominated, f_theta-dominated)."""
+    r, kc = p.r_eff, p.k_cr
+    k = np.array([
+        [p.k_x + kc, -kc * r, -kc],
+        [-kc * r, p.k_theta + kc * r * r, kc * r],
+        [-kc, kc * r, kc],
+    ])
+    mdiag = np.array([p.m_ring, p.i_ring, p.m_tread])
+    lam, v = scipy.linalg.eigh(k, np.diag(mdiag))
+    energy = mdiag[:, None] * v**2
+    energy /= energy.sum(axis=0)
+    jx, jt = np.argmax(energy[0]), np.argmax(energy[1])
+    assert jx != jt
+    assert energy[0, jx] > 0.5 and energy[1, jt] > 0.5  # clearly dominated
+    f = np.sqrt(lam) / (2 * math.pi)
+    return f[jx], f[jt]
+
+
+def test_tno_eigen_solve_reproduces_belt_frequencies():
+    p = tyre("tno_205_60r15", TNO_LOAD)
+    assert rel(_vertical_frequencies(p)[0], 76.63) < 1e-3
+    fx, ft = _inplane_labelled(p)
+    assert rel(fx, 76.63) < 1e-3
+    assert rel(ft, 67.73) < 1e-3
+
+
+def test_tno_plain_mfswift_stiffness_would_miss_the_frequency():
+    # Why the eigen-solve is needed: c_b = (2 pi FREQ_LONG)^2 BELT_MASS as k_z
+    # (residual from the series) gives about 74.6 Hz in this ring + tread model.
+    p = tyre("tno_205_60r15", TNO_LOAD)
+    c_b = tyres.mfswift_belt_stiffness(76.63, 7.698)
+    plain = p.replace(k_z=c_b, k_vr=tyres.radial_residual(209651.5, c_b))
+    assert _vertical_frequencies(plain)[0] == pytest.approx(74.59, abs=0.05)
+
+
+def test_tno_stiffness_does_not_depend_on_load():
+    a, b = tyre("tno_205_60r15", TNO_LOAD), tyre("tno_205_60r15", 7000.0)
+    for n in ("k_x", "k_z", "k_theta", "k_vr", "k_cr"):
+        assert getattr(a, n) == getattr(b, n)
+    assert b.m_tread > a.m_tread
+
+
+# --------------------------------------------------------------------------
+# van_225_70r15c
+# --------------------------------------------------------------------------
+
+
+def test_van_series_vertical_stiffness_and_damping():
+    p = tyre("van_225_70r15c", VAN_LOAD)
+    assert 1 / (1 / p.k_z + 1 / p.k_vr + 1 / p.k_contact) == pytest.approx(190e3, rel=1e-12)
+    assert p.k_vr / p.k_z == pytest.approx(1775149.0 / 261347.0)  # Frey's ratio
+    # total vertical damping 0.05 N s/mm: the low-frequency limit of the two
+    # Kelvin-Voigt elements in series
+    w = 1e-3
+    z = 1 / (1 / (p.k_z + 1j * w * p.c_z) + 1 / (p.k_vr + 1j * w * p.c_vr))
+    assert z.imag / w == pytest.approx(50.0, rel=1e-6)
+
+
+def test_van_radii_masses_contact():
+    p = tyre("van_225_70r15c", VAN_LOAD)
+    assert p.r_free == pytest.approx(0.348)
+    assert p.r_eff == pytest.approx(2.185 / (2 * math.pi))
+    rim = 17.330 * (15 / 18) ** 2  # Frey's rim scaled by the seat radius squared
+    assert p.m_rim + p.m_ring + p.m_tread == pytest.approx(rim + 9.37, rel=1e-12)
+    width = 0.225 * 0.183 / 0.245
+    assert p.a_half == pytest.approx(VAN_LOAD / (2.5e5 * width) / 2)
+    assert p.k_theta / p.k_x == pytest.approx(60057.0 / 1354447.0 * (0.348 / 0.33909) ** 2)
+
+
+# --------------------------------------------------------------------------
+# all tyres
+# --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", TYRE_NAMES)
+@pytest.mark.parametrize("load", [500.0, 3000.0, 6000.0, 9000.0])
+def test_every_value_passes_check_value(name, load):
+    p = tyre(name, load)
+    assert isinstance(p, TyreParams)
+    for n in PARAM_NAMES:
+        assert check_value(n, getattr(p, n)) == getattr(p, n)
+
+
+@pytest.mark.parametrize("name", TYRE_NAMES)
+def test_cams_and_contact_rules(name):
+    p = tyre(name, tyres.REFERENCE_LOADS[name])
+    assert p.a_e == pytest.approx(1.4634 * p.r_free)
+    assert p.b_e == pytest.approx(0.9551 * p.r_free)
+    assert p.c_e == 1.5257
+    assert p.l_s == pytest.approx(0.8328 * p.a_half)
+    assert p.k_contact == pytest.approx(20 * p.k_vr)
+    assert p.c_contact == pytest.approx(2 * 0.5 * math.sqrt(p.k_contact * p.m_tread))
+
+
+def test_reference_loads():
+    assert tyres.REFERENCE_LOADS["frey_ps2"] == pytest.approx(FREY_LOAD, abs=0.1)
+    assert tyres.REFERENCE_LOADS["tno_205_60r15"] == TNO_LOAD
+    assert tyres.REFERENCE_LOADS["van_225_70r15c"] == pytest.approx(VAN_LOAD)
+
+
+def test_unknown_tyre_name():
+    with pytest.raises(ValueError) as e:
+        tyre("michelin", 4000.0)
+    assert str(e.value) == "unknown tyre 'michelin': choose one of frey_ps2, tno_205_60r15, van_225_70r15c"
+    with pytest.raises(ValueError, match="unknown tyre"):
+        quarter_car("michelin", 4000.0)
+
+
+@pytest.mark.parametrize("load", [0.0, -1.0, float("nan"), float("inf"), "heavy", None])
+def test_bad_load(load):
+    with pytest.raises(ValueError, match="load = .*(> 0|not a number)"):
+        tyre("frey_ps2", load)
+
+
+def test_load_too_large_names_the_load():
+    with pytest.raises(ValueError, match=r"tyre 'frey_ps2' at load = 1e\+06 N: parameter m_ring"):
+        tyre("frey_ps2", 1e6)
+
+
+# --------------------------------------------------------------------------
+# paramfile
+# --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", TYRE_NAMES)
+def test_toml_round_trip_exact(tmp_path, name):
+    load = tyres.REFERENCE_LOADS[name]
+    p, qc = tyre(name, load), quarter_car(name, load)
+    path = tmp_path / "p.toml"
+    write_params_file(path, p, qc, header_comment=f"{name}\nat {load} N")
+    d = load_params_file(path)
+    assert d == {**p.to_dict(), **(qc.to_dict() if qc else {})}
+    assert TyreParams.from_dict(d).to_dict() == p.to_dict()
+    text = path.read_text()
+    assert text.startswith(f"# {name}\n# at {load} N\n")
+    assert os.listdir(tmp_path) == ["p.toml"]  # no temporary file left
+
+
+def test_toml_round_trip_awkward_floats(tmp_path):
+    p = tyre("frey_ps2", FREY_LOAD).replace(
+        k_x=1 / 3, c_x=0.0, k_z=1e-300, k_theta=1.0e16 + 2.0, mu=0.1 + 0.2, c_z=5e-324
+    )
+    path = tmp_path / "p.toml"
+    path.write_text("old content\n")
+    write_params_file(path, p)  # replaces an existing file
+    assert load_params_file(path) == p.to_dict()
+
+
+def test_write_refuses_bad_value(tmp_path):
+    p = tyre("frey_ps2", FREY_LOAD).replace(k_x=float("nan"))
+    with pytest.raises(ValueError, match="p.toml: not written: k_x = nan must be finite"):
+        write_params_file(tmp_path / "p.toml", p)
+    assert os.listdir(tmp_path) == []
+
+
+def test_tables_merge(tmp_path):
+    (tmp_path / "p.toml").write_text("k_x = 5\n[tyre]\nmu = 0.8\n[quarter_car]\nk_susp = 30000.0\n")
+    assert load_params_file(tmp_path / "p.toml") == {"k_x": 5.0, "mu": 0.8, "k_susp": 30000.0}
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("k_x = -5\n", "params.toml: k_x = -5 must be > 0"),
+        ("k_x = 0\n", "params.toml: k_x = 0 must be > 0"),
+        ("c_x = -1.5\n", "params.toml: c_x = -1.5 must be >= 0"),
+        ("k_x = nan\n", "params.toml: k_x = nan must be finite"),
+        ("k_x = inf\n", "params.toml: k_x = inf must be finite"),
+        ("mu = 6\n", "params.toml: mu = 6 must be <= 5 (friction coefficient)"),
+        ("k_x = '1e5'\n", "params.toml: k_x = '1e5' is not a number"),
+        ("k_x = true\n", "params.toml: k_x = True is not a number"),
+        ("k_x = [1, 2]\n", "params.toml: k_x = [1, 2] is not a number"),
+        ("kx = 5\n", "params.toml: unknown parameter 'kx' (known: " + ", ".join(PARAM_NAMES + QUARTER_CAR_NAMES) + ")"),
+        ("[tyre]\nk_susp = 5\n", "params.toml: unknown parameter 'k_susp' (known: " + ", ".join(PARAM_NAMES) + ")"),
+        ("[road]\nh = 1\n", "params.toml: unknown table [road] (allowed: [tyre], [quarter_car])"),
+        ("k_x = 5\n[tyre]\nk_x = 6\n", "params.toml: k_x is given twice (flat and in a table)"),
+    ],
+)
+def test_bad_values_rejected(tmp_path, monkeypatch, text, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "params.toml").write_text(text)
+    with pytest.raises(ValueError) as e:
+        load_params_file("params.toml")
+    assert str(e.value) == message
+
+
+@pytest.mark.parametrize("text", ["k_x = \n", "k_x 5\n", "[tyre\nk_x = 5\n", "k_x = 1\nk_x = 2\n"])
+def test_toml_syntax_error_one_line(tmp_path, monkeypatch, text):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "params.toml").write_text(text)
+    with pytest.raises(ValueError) as e:
+        load_params_file("params.toml")
+    msg = str(e.value)
+    assert msg.startswith("params.toml: TOML syntax error: ")
+    assert "\n" not in msg
+
+
+def test_missing_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=r"^nope.toml: cannot read \(No such file or directory\)$"):
+        load_params_file("nope.toml")
+
+
+def test_apply_overrides():
+    p, qc = tyre("frey_ps2", FREY_LOAD), quarter_car("frey_ps2", FREY_LOAD)
+    p2, qc2 = apply_overrides(p, qc, {"k_x": 1e6, "m_body": 400, "c_x": 0})
+    assert (p2.k_x, p2.c_x, qc2.m_body) == (1e6, 0.0, 400.0)
+    assert p2.k_z == p.k_z and qc2.k_susp == qc.k_susp
+    assert p.k_x == 1354447.0  # originals untouched
+    assert apply_overrides(p, None, {}) == (p, None)
+    with pytest.raises(ValueError, match="^k_x = -1 must be > 0$"):
+        apply_overrides(p, qc, {"k_x": -1})
+    with pytest.raises(ValueError, match="unknown parameter 'kx'"):
+        apply_overrides(p, qc, {"kx": 1.0})
+    with pytest.raises(ValueError, match="no quarter car"):
+        apply_overrides(p, None, {"k_susp": 3e4})
+    assert isinstance(qc2, QuarterCarParams)
+
+
+def test_file_then_overrides(tmp_path):
+    (tmp_path / "p.toml").write_text("# a fitted set\nk_vr = 2e6\n[quarter_car]\nc_susp = 3000\n")
+    p, qc = apply_overrides(
+        tyre("frey_ps2", FREY_LOAD), quarter_car("frey_ps2", FREY_LOAD), load_params_file(tmp_path / "p.toml")
+    )
+    assert p.k_vr == 2e6 and qc.c_susp == 3000.0
