@@ -21,6 +21,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
 
 from .models.rigid_ring import Couplings
 
@@ -36,6 +37,7 @@ class Solver(eqx.Module):
     rtol: float = eqx.field(static=True, default=1e-8)
     atol: float = eqx.field(static=True, default=1e-10)
     max_steps: int = eqx.field(static=True, default=2_000_000)
+    scan_kind: str | None = eqx.field(static=True, default=None)  # diffrax's RK stage loop
 
 
 class Trace(NamedTuple):
@@ -74,9 +76,14 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
         p = cfg.apply(p)
         y0, setup = start(p, qc)
 
-        def vector_field(t, y, args):
-            dy, _ = rig.rhs(t, y, p, cfg, road, setup, qc)
-            return dy
+        # Integrate one flat vector rather than a pytree of 16 scalars: the solver's stage
+        # arithmetic is then a handful of vector ops instead of 16x as many scalar ones.
+        y0_flat, unravel = ravel_pytree(y0)
+
+        def vector_field(t, v, args):
+            p_, road_, setup_, qc_ = args
+            dy, _ = rig.rhs(t, unravel(v), p_, cfg, road_, setup_, qc_)
+            return ravel_pytree(dy)[0]
 
         term = diffrax.ODETerm(vector_field)
         if solver.kind == "fixed":
@@ -86,12 +93,14 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
             controller = diffrax.PIDController(rtol=solver.rtol, atol=solver.atol)
             max_steps = solver.max_steps
         sol = diffrax.diffeqsolve(
-            term, diffrax.Tsit5(), 0.0, duration, solver.dt, y0,
+            term, diffrax.Tsit5(scan_kind=solver.scan_kind), 0.0, duration, solver.dt, y0_flat,
+            args=(p, road, setup, qc),
             saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
             max_steps=max_steps, throw=False,
         )
-        trace = _outputs(rig, cfg, p, qc, road, setup, ts, sol.ys, sol.result == diffrax.RESULTS.successful)
-        return (trace, sol.ys) if return_states else trace
+        ys = jax.vmap(unravel)(sol.ys)
+        trace = _outputs(rig, cfg, p, qc, road, setup, ts, ys, sol.result == diffrax.RESULTS.successful)
+        return (trace, ys) if return_states else trace
 
     return run
 
