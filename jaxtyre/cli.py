@@ -142,19 +142,28 @@ def cmd_modes(a) -> int:
     return 0
 
 
+def _add_modes_args(p: argparse.ArgumentParser) -> None:
+    _add_scenario_args(p, need_rig=False)
+
+
+#: name -> (help, add-arguments function, run function). A new command adds one line.
+COMMANDS = {
+    "simulate": ("simulate one test; writes trace.csv, summary.json, trace.png", _add_scenario_args, cmd_simulate),
+    "modes": ("modal frequencies of the linearised model; writes modes.json", _add_modes_args, cmd_modes),
+}
+
+
 def main(argv=None) -> int:
     parser = _Parser(prog="jaxtyre", description="differentiable in-plane tyre simulator")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    sim = sub.add_parser("simulate", help="simulate one test; writes trace.csv, summary.json, trace.png")
-    _add_scenario_args(sim)
-    md = sub.add_parser("modes", help="modal frequencies of the linearised model; writes modes.json")
-    _add_scenario_args(md, need_rig=False)
+    for name, (help_text, add_args, _) in COMMANDS.items():
+        add_args(sub.add_parser(name, help=help_text))
     a = parser.parse_args(argv)
     if a.command is None:
-        parser.error("a command is required: simulate or modes")
+        parser.error(f"a command is required: {', '.join(COMMANDS)}")
     try:
         _enable_compilation_cache()
-        return {"simulate": cmd_simulate, "modes": cmd_modes}[a.command](a)
+        return COMMANDS[a.command][2](a)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
         msg = " ".join(str(e).split())
         sys.stderr.write(f"jaxtyre {a.command}: error: {msg}\n")
