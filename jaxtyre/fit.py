@@ -1,0 +1,148 @@
+"""`jaxtyre fit` as a function: measured tests in, fitted parameters and a report out.
+
+Builds one `identify.Test` per measured file (its scenario from the common options
+and its own `@key=value` options), runs the population search and the gradient
+refinement, and evaluates the result exactly. No file is written here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from typing import Optional
+
+import jax
+import numpy as np
+
+from . import features as feat
+from .identify import DEFAULT_FREE, Space, build_test, make_objective, population_evaluator, refine, search
+from .loss import DEFAULT_TAU_REL, nrmse
+from .measurement import parse_measured_arg, read_measured
+from .scenario import Scenario, build
+
+
+@dataclasses.dataclass
+class FitOptions:
+    measured: tuple  # of "file.csv[@key=value,...]"
+    scenario: Scenario  # common options (model, tyre, rig, road, speed, load, params)
+    free: tuple = DEFAULT_FREE
+    bounds: Optional[dict] = None
+    population: int = 256
+    generations: int = 40
+    refine_steps: int = 100
+    seed: int = 0
+    algorithm: str = "cma-es"
+    loss: str = "both"
+    std0: float = 0.05
+    lr: float = 3e-3
+    n_starts: int = 4
+    tau_rel: float = DEFAULT_TAU_REL
+    checkpoint: Optional[str] = None
+    resume: bool = False
+    progress: bool = True
+
+
+def _positive_int(name, v, lo=1):
+    if not isinstance(v, int) or v < lo:
+        raise ValueError(f"--{name} = {v!r} must be an integer >= {lo}")
+    return v
+
+
+def build_tests(opts: FitOptions):
+    tests = []
+    for arg in opts.measured:
+        path, own = parse_measured_arg(arg)
+        data = read_measured(path)
+        t = data["t_s"]
+        rate = 1.0 / float(np.median(np.diff(t)))
+        kw = {"speed_kmh": own.get("speed", opts.scenario.speed_kmh), "load": own.get("load", opts.scenario.load),
+              "rig": own.get("rig", opts.scenario.rig), "road": own.get("road", opts.scenario.road),
+              "duration": own.get("duration", float(t[-1])), "t_obstacle": own.get("t_obstacle", opts.scenario.t_obstacle),
+              "sample_rate": rate}
+        road_opts = dict(opts.scenario.road_options)
+        road_opts.update({k: v for k, v in own.items() if k in ("height", "length", "bevel", "depth", "width", "period", "count")})
+        scn = dataclasses.replace(opts.scenario, road_options=tuple(sorted(road_opts.items())), **kw)
+        if scn.duration < float(t[-1]) - 1e-12:
+            raise ValueError(f"--measured {arg}: duration {scn.duration:g} s is shorter than the measurement ({float(t[-1]):g} s)")
+        b = build(scn)
+        tests.append(build_test(path, b, t, data["Fx_N"], data["Fz_N"]))
+    if not tests:
+        raise ValueError("--measured: at least one measured test is needed")
+    return tests
+
+
+def run_fit(opts: FitOptions) -> dict:
+    """Run the identification; returns everything the CLI writes (see cli.cmd_fit)."""
+    t0 = time.perf_counter()
+    _positive_int("population", opts.population, 2)
+    _positive_int("generations", opts.generations, 0)
+    _positive_int("refine-steps", opts.refine_steps, 0)
+    tests = build_tests(opts)
+    base = tests[0].built.params
+    cfg = tests[0].built.cfg
+    free = tuple(n for n in opts.free if n not in cfg.removed)
+    space = Space.make(base, free, opts.bounds)
+    exact = make_objective(tests, space, base, opts.loss)
+    smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel)
+    evaluate = population_evaluator(exact, opts.population)
+    u0 = space.from_params(base)
+    loss_initial = float(jax.jit(exact)(u0))
+    t_setup = time.perf_counter()
+    meta = {"measured": list(opts.measured), "free": list(free), "loss": opts.loss, "model": opts.scenario.model,
+            "tyre": opts.scenario.tyre, "generations_total": opts.generations}
+    if opts.checkpoint:
+        os.makedirs(os.path.dirname(os.path.abspath(opts.checkpoint)), exist_ok=True)  # input is valid now
+    res = search(evaluate, u0, opts.population, opts.generations, opts.seed, opts.algorithm, opts.std0,
+                 opts.checkpoint, opts.resume, meta, opts.progress)
+    t_search = time.perf_counter()
+    u_best, loss_best = res.best_u, res.best_loss
+    if res.best_loss >= loss_initial:
+        u_best, loss_best = u0, loss_initial
+    refined = None
+    if opts.refine_steps > 0:
+        # the best member and the next best distinct draws are the starts (one vmapped call)
+        starts = np.stack([u_best] + [np.clip(u_best + 0.01 * np.random.default_rng(opts.seed + k).standard_normal(len(u_best)), 0, 1)
+                                      for k in range(1, opts.n_starts)])
+        refined = refine(smooth, exact, starts, opts.refine_steps, opts.lr, opts.progress)
+    t_refine = time.perf_counter()
+    u_final, loss_final = u_best, loss_best
+    if refined is not None and refined.loss < loss_best:
+        u_final, loss_final = refined.u, refined.loss
+    p_final = space.to_params(u_final, base)
+    p_final = type(base)(**{n: float(v) for n, v in p_final.to_dict().items()})
+
+    per_test = []
+    for t in tests:
+        fx, fz, ok = t.forces(p_final)
+        fx0, fz0, _ = t.forces(base)
+        tg = t.target
+        v_m, tm = feat.exact_features(tg.t, tg.fx, tg.fz, tg.windows)
+        v_f, tf = feat.exact_features(tg.t, fx, fz, tg.windows)
+        per_test.append({
+            "file": t.name, "speed_kmh": t.built.scenario.speed_kmh, "load_N": t.built.scenario.load,
+            "features_measured": feat.as_dict(v_m, tm), "features_fitted": feat.as_dict(v_f, tf),
+            "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz),
+            "nrmse_Fx_initial": nrmse(fx0, tg.fx), "nrmse_Fz_initial": nrmse(fz0, tg.fz),
+            "ok": bool(ok),
+            "trace": {"t_s": np.asarray(tg.t), "Fx_meas": np.asarray(tg.fx), "Fz_meas": np.asarray(tg.fz),
+                      "Fx_fit": np.asarray(fx), "Fz_fit": np.asarray(fz)},
+        })
+    wall = time.perf_counter() - t0
+    return {
+        "params": p_final, "qc": tests[0].built.qc, "free": free, "space": space, "base": base,
+        "history": res.history, "refine_history": refined.history if refined else [],
+        "tests": per_test,
+        "summary": {
+            "loss_initial": loss_initial, "loss_search": float(res.best_loss),
+            "loss_refined": refined.loss if refined else None, "loss_final": loss_final,
+            "refinement_gain": (float(res.best_loss) - loss_final) / float(res.best_loss) if refined and res.best_loss > 0 else 0.0,
+            "evaluations": res.evaluations + (refined.evaluations if refined else 0),
+            "population": opts.population, "generations": opts.generations, "refine_steps": opts.refine_steps,
+            "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,
+            "free": list(free), "devices": len(jax.devices()),
+            "fitted": {n: float(getattr(p_final, n)) for n in free},
+            "initial": {n: float(getattr(base, n)) for n in free},
+            "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search, "wall_s": wall,
+        },
+    }

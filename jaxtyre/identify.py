@@ -1,0 +1,328 @@
+r"""Identification: population search (evosax) over log-parameters, then gradient refinement (optax).
+
+**Search space.** The free parameters $\theta_j$ are searched in normalised log
+coordinates $u_j \in [0, 1]$, $\ln\theta_j = \ln l_j + u_j(\ln h_j - \ln l_j)$, with bounds
+$[l_j, h_j]$ (default as the seed paper: stiffnesses $1 \dots 10^8$, dampers
+$1 \dots 10^4$, SI). The other parameters stay at the tyre's values.
+
+**Population search.** CMA-ES (default) or a simple genetic algorithm (the seed's
+method), from `evosax`, started at the tyre's values with step `std0` in $u$. The whole
+population is evaluated by one jitted, `vmap`-ed call of every test's simulation,
+sharded over `jax.devices()` along the population axis (a `Mesh` with axis `"pop"`).
+A member whose simulation fails or gives a non-finite loss scores `PENALTY`
+(large and finite, so the search statistics stay finite).
+
+**Refinement.** Adam (optax) on the smooth loss from the `n_starts` best members,
+all starts in one `vmap`-ed value-and-gradient call per step; the result is the
+start with the lowest *exact* loss, kept only if it beats the search's best.
+
+**Reproducibility.** Every random draw comes from `jax.random.fold_in(key, generation)`;
+after each generation the search state is written atomically to a checkpoint, and
+`resume` continues from it to exactly the result of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time
+from typing import Callable, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from .loss import LOSS_KINDS, Target, loss, make_target
+from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
+
+PENALTY = 1.0e6
+ALGORITHMS = ("cma-es", "ga")
+DEFAULT_FREE = COUPLING_NAMES
+
+
+# ----------------------------------------------------------------------------- bounds
+
+def default_bounds(name: str, value: float) -> tuple[float, float]:
+    """Seed paper's bounds for the couplings; a factor 3 either side for anything else."""
+    if name.startswith("k_") and name in COUPLING_NAMES:
+        return 1.0, 1.0e8
+    if name.startswith("c_") and name in COUPLING_NAMES:
+        return 1.0, 1.0e4
+    return value / 3.0, value * 3.0
+
+
+def check_free(names) -> tuple[str, ...]:
+    names = tuple(names)
+    for n in names:
+        if n not in PARAM_NAMES:
+            raise ValueError(f"--free {n!r} is not a tyre parameter (known: {', '.join(PARAM_NAMES)})")
+        if n == "mu":
+            raise ValueError("--free mu: mu may not be fitted in log space from 0; fix it in --params")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--free {','.join(names)}: a name is given twice")
+    if not names:
+        raise ValueError("--free: at least one parameter is needed")
+    return names
+
+
+@dataclasses.dataclass(frozen=True)
+class Space:
+    """Normalised log coordinates for the free parameters (see the module docstring)."""
+
+    names: tuple
+    lo: np.ndarray  # ln lower bounds
+    hi: np.ndarray  # ln upper bounds
+
+    @staticmethod
+    def make(base: TyreParams, names, bounds: Optional[dict] = None) -> "Space":
+        names = check_free(names)
+        bounds = dict(bounds or {})
+        for n in bounds:
+            if n not in names:
+                raise ValueError(f"--bounds: {n!r} is not a free parameter (free: {', '.join(names)})")
+        lo, hi = [], []
+        for n in names:
+            v = float(getattr(base, n))
+            a, b = bounds.get(n, default_bounds(n, v))
+            if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
+                raise ValueError(f"--bounds: {n} = [{a:g}, {b:g}] must satisfy 0 < lower < upper")
+            lo.append(np.log(a))
+            hi.append(np.log(b))
+        return Space(names, np.array(lo), np.array(hi))
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    def to_params(self, u, base: TyreParams) -> TyreParams:
+        u = jnp.clip(u, 0.0, 1.0)
+        vals = jnp.exp(self.lo + u * (self.hi - self.lo))
+        return base.replace(**{n: vals[i] for i, n in enumerate(self.names)})
+
+    def from_params(self, p: TyreParams) -> np.ndarray:
+        v = np.log(np.array([float(getattr(p, n)) for n in self.names]))
+        return np.clip((v - self.lo) / (self.hi - self.lo), 0.0, 1.0)
+
+
+def load_bounds(path: str) -> dict:
+    """A TOML file of `name = [lower, upper]` (SI)."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as fh:
+            d = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"--bounds {path!r}: no such file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"--bounds {path}: not valid TOML: {e}") from None
+    out = {}
+    for n, v in d.items():
+        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+            raise ValueError(f"--bounds {path}: {n} = {v!r} must be [lower, upper]")
+        a, b = float(v[0]), float(v[1])
+        if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
+            raise ValueError(f"--bounds {path}: {n} = [{a:g}, {b:g}] must satisfy 0 < lower < upper")
+        out[n] = (a, b)
+    return out
+
+
+# ----------------------------------------------------------------------------- objective
+
+@dataclasses.dataclass
+class Test:
+    """One measured test: its built scenario (simulator, road, rig) and its target."""
+
+    name: str
+    built: object  # scenario.Built
+    target: Target
+
+    def forces(self, p: TyreParams):
+        """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag."""
+        b = self.built
+        tr = b.run(p, b.qc, b.road)
+        fx = jnp.interp(self.target.t, tr.t, tr.Fx)
+        fz = jnp.interp(self.target.t, tr.t, tr.Fz)
+        return fx, fz, tr.ok
+
+
+def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
+                   smooth_tau: Optional[float] = None) -> Callable:
+    """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None)."""
+    if kind not in LOSS_KINDS:
+        raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
+
+    def f(u):
+        p = space.to_params(u, base)
+        total, ok = 0.0, True
+        for t in tests:
+            fx, fz, ok_t = t.forces(p)
+            total = total + loss(t.target, fx, fz, kind, smooth_tau)
+            ok = ok & ok_t
+        return jnp.where(ok & jnp.isfinite(total), total, PENALTY)
+
+    return f
+
+
+def population_evaluator(objective: Callable, population: int):
+    """Jitted `F(U[N, d]) -> losses[N]`, vmapped and sharded over every JAX device."""
+    devices = jax.devices()
+    n_dev = len(devices)
+    if population % n_dev:
+        raise ValueError(f"--population {population} must be a multiple of the {n_dev} JAX devices")
+    mesh = Mesh(np.array(devices), ("pop",))
+    sharded = NamedSharding(mesh, PartitionSpec("pop"))
+    f = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=sharded)
+
+    def evaluate(u):
+        return f(jax.device_put(jnp.asarray(u), sharded))
+
+    return evaluate
+
+
+# ----------------------------------------------------------------------------- search
+
+def _make_es(algo: str, population: int, dim: int, std0: float):
+    from evosax.algorithms import CMA_ES, SimpleGA
+
+    if algo == "cma-es":
+        es = CMA_ES(population_size=population, solution=jnp.zeros(dim))
+        params = es.default_params.replace(std_init=std0)
+        return es, params
+    if algo == "ga":
+        es = SimpleGA(population_size=population, solution=jnp.zeros(dim),
+                      std_schedule=optax.constant_schedule(std0))
+        return es, es.default_params.replace(crossover_rate=0.5)
+    raise ValueError(f"--algorithm {algo!r} is unknown: choose one of {', '.join(ALGORITHMS)}")
+
+
+def _init_state(es, params, algo, key, u0, evaluate, population, std0):
+    """Initial search state, and how many evaluations it took."""
+    if algo == "cma-es":
+        return es.init(key, jnp.asarray(u0), params), 0
+    pop = jnp.clip(u0 + std0 * jax.random.normal(key, (population, len(u0))), 0.0, 1.0)
+    return es.init(key, pop, evaluate(pop), params), population
+
+
+@dataclasses.dataclass
+class SearchResult:
+    best_u: np.ndarray
+    best_loss: float
+    history: list  # rows: generation, best_loss, mean_loss, diverged, wall_s
+    evaluations: int
+
+
+def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, evaluations) -> None:
+    leaves = jax.tree_util.tree_leaves(state)
+    arrays = {f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}
+    arrays["best_u"] = np.asarray(best_u)
+    arrays["best_loss"] = np.asarray(best_loss)
+    arrays["history"] = np.asarray(history, dtype=float).reshape(-1, 5)
+    arrays["evaluations"] = np.asarray(evaluations)
+    arrays["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".checkpoint.", suffix=".npz")
+    os.close(fd)
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _load_checkpoint(path: str, meta: dict, template):
+    with np.load(path, allow_pickle=False) as z:
+        saved = json.loads(str(z["meta"]))
+        if saved != meta:
+            diff = sorted(k for k in set(saved) | set(meta) if saved.get(k) != meta.get(k))
+            raise ValueError(f"--resume: the checkpoint {path} was made with other settings ({', '.join(diff)})")
+        leaves, treedef = jax.tree_util.tree_flatten(template)
+        new = [jnp.asarray(z[f"leaf_{i}"], dtype=jnp.asarray(x).dtype) for i, x in enumerate(leaves)]
+        state = jax.tree_util.tree_unflatten(treedef, new)
+        history = [list(r) for r in z["history"]]
+        return state, np.asarray(z["best_u"]), float(z["best_loss"]), history, int(z["evaluations"])
+
+
+def search(evaluate, u0, population: int, generations: int, seed: int, algo: str = "cma-es",
+           std0: float = 0.05, checkpoint: Optional[str] = None, resume: bool = False,
+           meta: Optional[dict] = None, progress: bool = True) -> SearchResult:
+    """Population search in u-space; see the module docstring."""
+    from tqdm import tqdm
+
+    dim = len(u0)
+    es, params = _make_es(algo, population, dim, std0)
+    key = jax.random.PRNGKey(seed)
+    state, evaluations = _init_state(es, params, algo, jax.random.fold_in(key, 10**6), jnp.asarray(u0),
+                                     evaluate, population, std0)
+    best_u, best_loss, history, start = np.asarray(u0), np.inf, [], 0
+    meta = dict(meta or {}, algo=algo, population=population, seed=seed, std0=std0, dim=dim)
+    if resume and checkpoint and os.path.exists(checkpoint):
+        state, best_u, best_loss, history, evaluations = _load_checkpoint(checkpoint, meta, state)
+        start = len(history)
+    wall0 = time.perf_counter() - (history[-1][4] if history else 0.0)
+    bar = tqdm(range(start, generations), initial=start, total=generations, desc="search",
+               disable=not progress, leave=False)
+    for g in bar:
+        k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g))
+        u, state = es.ask(k_ask, state, params)
+        u = jnp.clip(u, 0.0, 1.0)
+        fit = evaluate(u)
+        state, _ = es.tell(k_tell, u, fit, state, params)
+        fit_np = np.asarray(fit)
+        evaluations += population
+        i = int(np.argmin(fit_np))
+        if fit_np[i] < best_loss:
+            best_loss, best_u = float(fit_np[i]), np.asarray(u[i])
+        ok = fit_np < PENALTY
+        mean = float(fit_np[ok].mean()) if ok.any() else PENALTY
+        history.append([g, best_loss, mean, float((~ok).sum()), time.perf_counter() - wall0])
+        bar.set_postfix(best=f"{best_loss:.3g}")
+        if checkpoint:
+            _save_checkpoint(checkpoint, meta, state, best_u, best_loss, history, evaluations)
+    bar.close()
+    return SearchResult(np.asarray(best_u), float(best_loss), history, evaluations)
+
+
+# ----------------------------------------------------------------------------- refinement
+
+@dataclasses.dataclass
+class RefineResult:
+    u: np.ndarray
+    loss: float  # exact loss of the result
+    history: list  # rows: step, best smooth loss over the starts
+    evaluations: int
+
+
+def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e-3,
+           progress: bool = True) -> RefineResult:
+    """Adam on the smooth loss from several starts at once (one vmapped grad per step)."""
+    from tqdm import tqdm
+
+    u = jnp.asarray(starts)
+    opt = optax.chain(optax.clip_by_global_norm(10.0), optax.adam(lr))
+    state = jax.vmap(opt.init)(u)
+    vg = jax.jit(jax.vmap(jax.value_and_grad(smooth_objective)))
+
+    @jax.jit
+    def update(u, state, grad):
+        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
+        upd, state = jax.vmap(opt.update)(grad, state, u)
+        return jnp.clip(u + upd, 0.0, 1.0), state
+
+    history = []
+    for k in tqdm(range(steps), desc="refine", disable=not progress, leave=False):
+        val, grad = vg(u)
+        history.append([k, float(jnp.min(val))])
+        u, state = update(u, state, grad)
+    exact = np.asarray(jax.jit(jax.vmap(exact_objective))(u))
+    i = int(np.argmin(exact))
+    n = int(u.shape[0])
+    return RefineResult(np.asarray(u[i]), float(exact[i]), history, n * (steps + 1))
+
+
+def build_test(name: str, built, t, fx, fz) -> Test:
+    """A `Test` from a built scenario and the measured samples."""
+    from .features import windows
+
+    win = windows(t, built.road, built.rig.x_start, built.rig.speed)
+    return Test(name, built, make_target(t, fx, fz, win))

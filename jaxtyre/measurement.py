@@ -1,0 +1,76 @@
+"""Measured tests: reading and checking a measured CSV, and its per-test rig options.
+
+A measured test is a CSV with a header row and at least the columns `t_s, Fx_N, Fz_N`
+(the same as `trace.csv`), time strictly increasing from t >= 0, every value finite.
+On the command line a test may carry its own rig options after an `@`:
+`--measured data/cleat_20kmh.csv@speed=20,load=4000` (keys: the `simulate` option names).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+
+import numpy as np
+
+REQUIRED = ("t_s", "Fx_N", "Fz_N")
+#: per-test options and their types (names as the simulate options)
+TEST_OPTIONS = {
+    "speed": float, "load": float, "rig": str, "road": str, "duration": float, "t_obstacle": float,
+    "height": float, "length": float, "bevel": float, "depth": float, "width": float,
+    "period": float, "count": int,
+}
+
+
+def read_measured(path: str) -> dict[str, np.ndarray]:
+    """Columns of a measured CSV as float arrays (raises ValueError with one line)."""
+    if not os.path.isfile(path):
+        raise ValueError(f"--measured {path!r}: no such file")
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise ValueError(f"--measured {path}: the file is empty")
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise ValueError(f"--measured {path}: missing column(s) {', '.join(missing)} (needs {', '.join(REQUIRED)})")
+    cols = {c: [] for c in REQUIRED}
+    idx = {c: header.index(c) for c in REQUIRED}
+    for line_no, r in enumerate(rows[1:], start=2):
+        for c in REQUIRED:
+            try:
+                v = float(r[idx[c]])
+            except (ValueError, IndexError):
+                raise ValueError(f"--measured {path}: line {line_no}: {c} = {r[idx[c]] if idx[c] < len(r) else ''!r} is not a number") from None
+            if not math.isfinite(v):
+                raise ValueError(f"--measured {path}: line {line_no}: {c} = {v} must be finite")
+            cols[c].append(v)
+    out = {c: np.asarray(v) for c, v in cols.items()}
+    t = out["t_s"]
+    if t.size < 10:
+        raise ValueError(f"--measured {path}: {t.size} samples; at least 10 are needed")
+    if t[0] < 0:
+        raise ValueError(f"--measured {path}: t_s starts at {t[0]:g} s; it must start at t >= 0")
+    bad = np.nonzero(np.diff(t) <= 0)[0]
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise ValueError(f"--measured {path}: t_s = {t[i]:g} at line {i + 2} is not after {t[i - 1]:g}; time must increase strictly")
+    return out
+
+
+def parse_measured_arg(arg: str) -> tuple[str, dict]:
+    """`"file.csv@speed=20,load=4000"` -> (`"file.csv"`, {"speed": 20.0, "load": 4000.0})."""
+    path, _, rest = arg.partition("@")
+    opts = {}
+    if rest:
+        for item in rest.split(","):
+            key, eq, val = item.partition("=")
+            key = key.strip().replace("-", "_")
+            if not eq or key not in TEST_OPTIONS:
+                raise ValueError(f"--measured {arg!r}: option {item!r} is not key=value with key one of {', '.join(TEST_OPTIONS)}")
+            try:
+                opts[key] = TEST_OPTIONS[key](val)
+            except ValueError:
+                raise ValueError(f"--measured {arg!r}: {key} = {val!r} is not a {TEST_OPTIONS[key].__name__}") from None
+    return path, opts
