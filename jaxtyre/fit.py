@@ -84,7 +84,7 @@ def run_fit(opts: FitOptions) -> dict:
     free = tuple(n for n in opts.free if n not in cfg.removed)
     space = Space.make(base, free, opts.bounds)
     exact = make_objective(tests, space, base, opts.loss)
-    smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel)
+    smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True)
     evaluate = population_evaluator(exact, opts.population)
     u0 = space.from_params(base)
     loss_initial = float(jax.jit(exact)(u0))

@@ -140,18 +140,21 @@ class Test:
     built: object  # scenario.Built
     target: Target
 
-    def forces(self, p: TyreParams):
+    def forces(self, p: TyreParams, forward_mode: bool = False):
         """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag."""
         b = self.built
-        tr = b.run(p, b.qc, b.road)
+        tr = (b.run_fwd if forward_mode else b.run)(p, b.qc, b.road)
         fx = jnp.interp(self.target.t, tr.t, tr.Fx)
         fz = jnp.interp(self.target.t, tr.t, tr.Fz)
         return fx, fz, tr.ok
 
 
 def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
-                   smooth_tau: Optional[float] = None) -> Callable:
-    """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None)."""
+                   smooth_tau: Optional[float] = None, forward_mode: bool = False) -> Callable:
+    """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None).
+
+    `forward_mode`: differentiate it with `jax.jacfwd` (the refinement does).
+    """
     if kind not in LOSS_KINDS:
         raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
 
@@ -159,7 +162,7 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
         p = space.to_params(u, base)
         total, ok = 0.0, True
         for t in tests:
-            fx, fz, ok_t = t.forces(p)
+            fx, fz, ok_t = t.forces(p, forward_mode)
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             ok = ok & ok_t
         return jnp.where(ok & jnp.isfinite(total), total, PENALTY)
@@ -293,15 +296,33 @@ class RefineResult:
     evaluations: int
 
 
+def value_and_grad_forward(f):
+    """`u -> (f(u), grad f(u))` by forward mode: one pass carries all `d` tangents.
+
+    With ~10 parameters and a simulation of ~10^4 steps, forward mode needs no
+    checkpointing of the trajectory and measured faster than reverse mode (README).
+    """
+    def vg(u):
+        basis = jnp.eye(u.shape[0], dtype=u.dtype)
+        vals, tangents = jax.vmap(lambda v: jax.jvp(f, (u,), (v,)))(basis)
+        return vals[0], tangents
+
+    return vg
+
+
 def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e-3,
            progress: bool = True) -> RefineResult:
-    """Adam on the smooth loss from several starts at once (one vmapped grad per step)."""
+    """Adam on the smooth loss from several starts at once (one vmapped grad per step).
+
+    `smooth_objective` must be forward-mode differentiable (`make_objective(...,
+    forward_mode=True)`).
+    """
     from tqdm import tqdm
 
     u = jnp.asarray(starts)
     opt = optax.chain(optax.clip_by_global_norm(10.0), optax.adam(lr))
     state = jax.vmap(opt.init)(u)
-    vg = jax.jit(jax.vmap(jax.value_and_grad(smooth_objective)))
+    vg = jax.jit(jax.vmap(value_and_grad_forward(smooth_objective)))
 
     @jax.jit
     def update(u, state, grad):

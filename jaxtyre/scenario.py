@@ -13,6 +13,7 @@ import os
 import time
 from typing import Optional
 
+import diffrax
 import jax
 import numpy as np
 
@@ -123,7 +124,8 @@ class Built:
     rig: object
     profile: object
     road: object
-    run: object  # jitted simulator
+    run: object  # jitted simulator (reverse-mode differentiable)
+    run_fwd: object  # the same, differentiable in forward mode (jax.jvp / jax.jacfwd)
 
 
 def build(scn: Scenario) -> Built:
@@ -148,7 +150,8 @@ def build(scn: Scenario) -> Built:
     rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
     solver = Solver() if scn.dt is None else Solver(dt=_positive("dt", scn.dt))
     run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver))
-    return Built(scn, p, qc if scn.rig == "quarter-car" else None, cfg, rig, profile, eff, run)
+    run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, adjoint=diffrax.ForwardMode()))
+    return Built(scn, p, qc if scn.rig == "quarter-car" else None, cfg, rig, profile, eff, run, run_fwd)
 
 
 def simulate(scn: Scenario):
