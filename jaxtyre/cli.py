@@ -56,6 +56,23 @@ def write_csv(path: str, cols: dict) -> None:
     _atomic_write(path, buf.getvalue())
 
 
+def write_table(path: str, header, rows) -> None:
+    """CSV with mixed cells: strings as they are, ints as ints, floats by repr (round trip)."""
+    def cell(v):
+        if isinstance(v, str):
+            return v
+        if isinstance(v, (bool, int)):
+            return str(int(v))
+        return repr(float(v))
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(list(header))
+    for r in rows:
+        w.writerow([cell(v) for v in r])
+    _atomic_write(path, buf.getvalue())
+
+
 def _prepare_out(path: str) -> str:
     if os.path.exists(path) and not os.path.isdir(path):
         raise ValueError(f"--out {path!r} exists and is not a folder")
@@ -142,14 +159,147 @@ def cmd_modes(a) -> int:
     return 0
 
 
+def _add_fit_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--measured", action="append", required=True, metavar="FILE.csv[@key=value,...]",
+                   help="measured test (t_s, Fx_N, Fz_N); repeat for several tests; own rig options after @")
+    _add_scenario_args(p)
+    p.add_argument("--free", default=None, help="comma-separated parameters to fit (default: the ten couplings)")
+    p.add_argument("--bounds", default=None, help="TOML file: name = [lower, upper]")
+    p.add_argument("--population", type=int, default=256)
+    p.add_argument("--generations", type=int, default=40)
+    p.add_argument("--refine-steps", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--algorithm", default="cma-es", help="cma-es or ga")
+    p.add_argument("--loss", default="both", help="peaks, trace or both")
+    p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate in normalised log space")
+    p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.npz")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def cmd_fit(a) -> int:
+    from .fit import FitOptions, run_fit
+    from .identify import DEFAULT_FREE, load_bounds
+    from .paramfile import write_params_file
+    from .plots import write_fit_png
+
+    t0 = time.perf_counter()
+    if os.path.exists(a.out) and not os.path.isdir(a.out):
+        raise ValueError(f"--out {a.out!r} exists and is not a folder")
+    free = DEFAULT_FREE if a.free is None else tuple(s.strip() for s in a.free.split(",") if s.strip())
+    opts = FitOptions(measured=tuple(a.measured), scenario=_scenario(a), free=free,
+                      bounds=load_bounds(a.bounds) if a.bounds else None, population=a.population,
+                      generations=a.generations, refine_steps=a.refine_steps, seed=a.seed,
+                      algorithm=a.algorithm, loss=a.loss, lr=a.lr,
+                      checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
+                      progress=not a.no_progress)
+    r = run_fit(opts)
+    out = _prepare_out(a.out)
+    s = r["summary"]
+    write_params_file(os.path.join(out, "fitted.toml"), r["params"], None,
+                      f"jaxtyre fit: {a.model} on {', '.join(a.measured)}; loss {s['loss_final']:.6g}")
+    rows = {"phase": [], "step": [], "best_loss": [], "mean_loss": [], "diverged": [], "wall_s": []}
+    for g, best, mean, div, wall in r["history"]:
+        for k, v in zip(rows, (0, g, best, mean, div, wall)):
+            rows[k].append(v)
+    for k_step, best in r["refine_history"]:
+        for k, v in zip(rows, (1, k_step, best, float("nan"), 0, float("nan"))):
+            rows[k].append(v)
+    write_csv(os.path.join(out, "history.csv"), rows)
+    write_fit_png(os.path.join(out, "fit.png"), r["tests"], r["history"], r["refine_history"])
+    s["tests"] = [{k: v for k, v in t.items() if k != "trace"} for t in r["tests"]]
+    s["wall_s"] = time.perf_counter() - t0
+    write_json(os.path.join(out, "summary.json"), s)
+    print(f"fit {a.model}: loss {s['loss_initial']:.4g} -> {s['loss_search']:.4g} (search) -> {s['loss_final']:.4g}; "
+          f"{s['evaluations']} evaluations, {s['wall_s']:.1f} s -> {out}")
+    return 0
+
+
 def _add_modes_args(p: argparse.ArgumentParser) -> None:
     _add_scenario_args(p, need_rig=False)
+
+
+def cmd_sensitivity(a) -> int:
+    from . import sensitivity as sens
+    from .plots import write_model_comparison_png, write_sensitivity_png
+    from .scenario import build
+
+    t0 = time.perf_counter()
+    b = build(_scenario(a))
+    names = sens.parse_free(a.free, b.params, b.cfg)
+    if a.n_least < 1:
+        raise ValueError(f"--n-least = {a.n_least} must be >= 1")
+    st = sens.analyse(b, names, mode=a.jacobian, n_least=a.n_least, nested=a.reduce)
+    summary = {"model": a.model, "tyre": a.tyre, "rig": a.rig, "road": a.road, "speed_kmh": a.speed,
+               "load_N": a.load, "duration_s": a.duration, "sample_rate_hz": a.sample_rate,
+               "reduce": bool(a.reduce), **sens.summary(st)}
+    out = _prepare_out(a.out)
+    write_table(os.path.join(out, "sensitivity.csv"), *sens.sensitivity_table(st))
+    write_table(os.path.join(out, "modal_sensitivity.csv"), *sens.modal_table(st.modal, names))
+    write_sensitivity_png(os.path.join(out, "sensitivity.png"), *sens.tornado_data(st),
+                          f"{a.model} {a.tyre} {a.rig} {a.road} {a.speed:g} km/h {a.load:g} N: parameters by rank")
+    files = ["sensitivity.csv", "summary.json", "sensitivity.png", "modal_sensitivity.csv"]
+    if a.reduce:
+        tr = st.full_trace
+        cols = {"t_s": tr.t, f"Fx_N_{a.model}": tr.Fx, f"Fz_N_{a.model}": tr.Fz}
+        for name, rt in st.check["traces"].items():
+            cols.update({f"Fx_N_{name}": rt.Fx, f"Fz_N_{name}": rt.Fz})
+        write_csv(os.path.join(out, "reduction.csv"), cols)
+        traces = {a.model: (tr.Fx, tr.Fz), **{n: (rt.Fx, rt.Fz) for n, rt in st.check["traces"].items()}}
+        write_model_comparison_png(os.path.join(out, "reduction.png"), tr.t, traces,
+                                   f"{a.tyre} {a.road} {a.speed:g} km/h: full vs reduced models")
+        files += ["reduction.csv", "reduction.png"]
+    summary["files"] = files
+    summary["wall_s"] = time.perf_counter() - t0
+    write_json(os.path.join(out, "summary.json"), summary)
+    r = summary["ranking"]
+    red = summary["reduction"]
+    print(f"{a.model} {a.tyre}: ranking {', '.join(r['order'])}; least 3 by dlog {', '.join(r['least3_dlog'])}, "
+          f"by +50 % {', '.join(r['least3_perturb50'])}; suggested deletions "
+          f"{', '.join(u['unit'] for u in red['suggested_deletions']) or 'none'}; accepted model "
+          f"{red['accepted_model'] or 'none'} -> {out}")
+    return 0
+
+
+def _add_sensitivity_args(p: argparse.ArgumentParser) -> None:
+    _add_scenario_args(p)
+    p.add_argument("--free", default=None,
+                   help="comma list of parameters (default: the ten couplings the model keeps); any tyre parameter "
+                        "except geometry and cams (r_eff, r_free, a_half, a_e, b_e, c_e, l_s), value > 0")
+    p.add_argument("--reduce", action="store_true",
+                   help="build and check each nested reduced model (writes reduction.csv, reduction.png)")
+    p.add_argument("--n-least", type=int, default=3, help="least influential parameters the reduction considers")
+    p.add_argument("--jacobian", choices=("forward", "reverse"), default="forward",
+                   help="jacfwd through diffrax.ForwardMode (default) or jacrev with checkpointing")
+
+
+def cmd_experiment(a) -> int:
+    from .experiments import EXPERIMENTS
+
+    if a.name not in EXPERIMENTS:
+        raise ValueError(f"experiment {a.name!r} is unknown: choose one of {', '.join(EXPERIMENTS)}")
+    out = _prepare_out(a.out if a.out is not None else os.path.join("out", a.name))
+    summary = EXPERIMENTS[a.name](out)
+    verdict = summary.get("verdict")
+    print(f"experiment {a.name}: {json.dumps(verdict) if verdict is not None else 'done'}; "
+          f"wall {summary['wall_s']:.1f} s -> {out}")
+    return 0
+
+
+def _add_experiment_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", help="experiment name (e.g. paper-reduction)")
+    p.add_argument("--out", default=None, help="output folder (default out/NAME)")
 
 
 #: name -> (help, add-arguments function, run function). A new command adds one line.
 COMMANDS = {
     "simulate": ("simulate one test; writes trace.csv, summary.json, trace.png", _add_scenario_args, cmd_simulate),
     "modes": ("modal frequencies of the linearised model; writes modes.json", _add_modes_args, cmd_modes),
+    "fit": ("identify parameters from measured tests; writes fitted.toml, history.csv, summary.json, fit.png",
+            _add_fit_args, cmd_fit),
+    "sensitivity": ("autodiff Jacobians, +50 % study, ranking, reduction; writes sensitivity.csv, summary.json, "
+                    "sensitivity.png", _add_sensitivity_args, cmd_sensitivity),
+    "experiment": ("reproduce a seed figure/table; writes its CSV, PNG, summary.json", _add_experiment_args,
+                   cmd_experiment),
 }
 
 

@@ -58,3 +58,88 @@ def write_profile_png(path: str, x, z, w, title: str) -> None:
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     save(fig, path)
+
+
+def write_sensitivity_png(path: str, names, features, perturb, linear, title: str) -> None:
+    """Tornado chart of the two sensitivity measures, most influential parameter on top.
+
+    `names` (n,) in rank order; `features` (k,) labels; `perturb` (n, k) and `linear`
+    (n, k): the +50 % study's change and the Jacobian's linear prediction of the same
+    change, ln(1.5) d f / d ln(param), both divided by the feature's scale s_j, in %.
+    """
+    names = list(names)
+    perturb, linear = np.asarray(perturb, float), np.asarray(linear, float)
+    n, k = perturb.shape
+    fig, axes = plt.subplots(1, 2, figsize=(11, 0.55 * n + 1.8), sharey=True, sharex=True)
+    y = np.arange(n)[::-1]  # rank 1 at the top
+    h = 0.8 / k
+    for ax, data, label in ((axes[0], perturb, "+50 % study: Δf / s_j [%]"),
+                            (axes[1], linear, "Jacobian: ln(1.5)·∂f/∂ln p / s_j [%]")):
+        for j in range(k):
+            ax.barh(y + (k / 2 - j - 0.5) * h, data[:, j], height=h, color=f"C{j}", label=features[j])
+        ax.axvline(0, color="k", lw=0.6)
+        ax.set_xlabel(label)
+        ax.grid(axis="x", lw=0.3)
+    axes[0].set_yticks(y)
+    axes[0].set_yticklabels(names)
+    axes[0].set_ylabel("parameter (rank 1 on top)")
+    axes[1].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def write_model_comparison_png(path: str, t, traces: dict, title: str, window=None) -> None:
+    """Fx and Fz against time for several models; `traces` = {label: (Fx, Fz)} (N).
+
+    `window` = (t0, t1) s limits the time axis (e.g. the impact window).
+    """
+    fig, ax = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    t = np.asarray(t)
+    styles = ("-", "--", ":", "-.")
+    for i, (label, (fx, fz)) in enumerate(traces.items()):
+        ax[0].plot(t, np.asarray(fz), styles[i % 4], color=f"C{i}", label=label)
+        ax[1].plot(t, np.asarray(fx), styles[i % 4], color=f"C{i}", label=label)
+    ax[0].set_ylabel("Fz [N]")
+    ax[1].set_ylabel("Fx [N] (+ forward)")
+    ax[1].axhline(0, color="k", lw=0.5)
+    ax[1].set_xlabel("t [s]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    if window is not None:
+        ax[1].set_xlim(*window)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def write_fit_png(path: str, tests: list, history: list, refine_history: list) -> None:
+    """Measured vs fitted Fx, Fz for every test, and the loss history."""
+    n = len(tests)
+    fig, ax = plt.subplots(n + 1, 2, figsize=(10, 2.8 * (n + 1)), squeeze=False)
+    for i, t in enumerate(tests):
+        tr = t["trace"]
+        for j, ch in enumerate(("Fx", "Fz")):
+            a = ax[i, j]
+            a.plot(tr["t_s"], tr[f"{ch}_meas"], lw=0.8, color="0.5", label="measured")
+            a.plot(tr["t_s"], tr[f"{ch}_fit"], lw=1.2, color="C3" if ch == "Fx" else "C0", label="fitted")
+            a.set_ylabel(f"{ch} [N]")
+            a.set_title(f"{os.path.basename(t['file'])}: NRMSE {100 * t['nrmse_' + ch]:.2f} %", fontsize=9)
+            a.legend(fontsize=7, loc="upper right")
+        ax[i, 0].set_xlabel("t [s]")
+        ax[i, 1].set_xlabel("t [s]")
+    h = np.asarray(history, dtype=float).reshape(-1, 5)
+    a = ax[n, 0]
+    if h.size:
+        a.semilogy(h[:, 0], h[:, 1], label="best")
+        a.semilogy(h[:, 0], np.minimum(h[:, 2], 1e3), label="mean (finite members)", alpha=0.6)
+    a.set_xlabel("generation")
+    a.set_ylabel("loss")
+    a.legend(fontsize=7)
+    a = ax[n, 1]
+    r = np.asarray(refine_history, dtype=float).reshape(-1, 2)
+    if r.size:
+        a.semilogy(r[:, 0], r[:, 1])
+    a.set_xlabel("refinement step")
+    a.set_ylabel("smooth loss (best start)")
+    fig.tight_layout()
+    save(fig, path)

@@ -61,13 +61,18 @@ def sample_times(duration: float, sample_rate: float):
 
 
 def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE,
-                   solver: Solver = Solver(), initial=None, return_states: bool = False):
+                   solver: Solver = Solver(), initial=None, return_states: bool = False,
+                   adjoint=None):
     """Build `run(p, qc, road) -> Trace` for a rig, a model configuration and a solver.
 
     `p`: `TyreParams`; `qc`: `QuarterCarParams` or None (fixed axle); `road`: the
     `EffectiveRoad` tables. Pure and traceable: jit, vmap and grad it.
     `initial(p, qc) -> (State, Setup)` replaces the rig's static start (tests use it);
     with `return_states` the function returns `(Trace, states)`.
+    `adjoint`: how diffrax differentiates the solve. The default,
+    `diffrax.RecursiveCheckpointAdjoint()`, supports reverse mode (`jax.grad`,
+    `jax.jacrev`) only; pass `diffrax.ForwardMode()` for `jax.jvp` / `jax.jacfwd`
+    (see `jaxtyre.sensitivity`).
     """
     ts = sample_times(duration, sample_rate)
     start = rig.initial if initial is None else initial
@@ -97,6 +102,7 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
             args=(p, road, setup, qc),
             saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
             max_steps=max_steps, throw=False,
+            adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         )
         ys = jax.vmap(unravel)(sol.ys)
         trace = _outputs(rig, cfg, p, qc, road, setup, ts, ys, sol.result == diffrax.RESULTS.successful)
