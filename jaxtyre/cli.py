@@ -95,7 +95,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
         p.add_argument("--t-obstacle", type=float, default=None,
                        help="time at which the wheel centre passes the obstacle centre, s (default duration/2)")
         p.add_argument("--sample-rate", type=float, default=2000.0, help="output samples per second")
-        p.add_argument("--dt", type=float, default=None, help="integration step, s (default 5e-5)")
+        p.add_argument("--dt", type=float, default=None, help="integration step, s (default 1e-4)")
         for name, kind in (("height", float), ("length", float), ("bevel", float), ("depth", float),
                            ("width", float), ("period", float), ("count", int)):
             p.add_argument(f"--{name}", type=kind, default=None, help=f"road option ({name}, SI units)")
@@ -119,6 +119,8 @@ def cmd_simulate(a) -> int:
     from .scenario import simulate
 
     t0 = time.perf_counter()
+    if os.path.exists(a.out) and not os.path.isdir(a.out):  # before the solve, not after it
+        raise ValueError(f"--out {a.out!r} exists and is not a folder")
     scn = _scenario(a)
     cols, summary, _ = simulate(scn)
     out = _prepare_out(a.out)

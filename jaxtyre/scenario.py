@@ -35,6 +35,15 @@ ROAD_OPTIONS = {
 }
 RIGID_RING_MODELS = tuple(MODELS)
 
+#: Largest |lambda| dt a fixed Tsit5 step may take for the fastest eigenvalue lambda of the
+#: linearised tyre. Tsit5's stability region reaches about 3.5 on the negative real axis and
+#: 2.7 to 3.0 at 80 to 85 degrees from it (the fastest tyre modes, the tread's, are heavily
+#: damped); 2.5 keeps a margin.
+STABLE_LAMBDA_DT = 2.5
+MAX_STEPS = 5_000_000  # integration steps in one run (--duration / --dt)
+MAX_SAMPLES = 1_000_000  # output samples in one run (--duration * --sample-rate)
+MAX_ROAD_SAMPLES = 20_000_000  # road grid samples (as road.profiles.MAX_SAMPLES)
+
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
@@ -63,10 +72,84 @@ def _positive(name, v, allow_zero=False):
     return float(v)
 
 
-def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None):
-    """Tyre and quarter-car parameters from a built-in name or a TOML file, with overrides."""
+def _flat_road(x):
+    z = jax.numpy.zeros_like(x)
+    return z, z, z
+
+
+@jax.jit
+def _state_matrix(p: TyreParams, cfg: Couplings, load):
+    """Jacobian of the fixed-axle right-hand side at the static state on a flat road (dampers in)."""
+    from jax.flatten_util import ravel_pytree
+
+    from .rigs import FixedAxle
+
+    p = cfg.apply(p)
+    rig = FixedAxle(0.0, load, 0.0)
+    y0, setup = rig.initial(p)
+    flat, unravel = ravel_pytree(y0)
+
+    def f(v):
+        return ravel_pytree(rig.rhs(0.0, unravel(v), p, cfg, _flat_road, setup)[0])[0]
+
+    return jax.jacfwd(f)(flat)
+
+
+def fastest_rate(p: TyreParams, cfg: Couplings, load: float) -> float:
+    r"""Largest eigenvalue modulus $|\lambda|$ (1/s) of the tyre linearised on the fixed axle at `load` (N).
+
+    The state matrix is the Jacobian of the right-hand side at the static equilibrium on a
+    flat road, dampers included (the tyre's springs are linear, so this holds wherever the
+    tread touches the road); the sliding bristle's relaxation rate $1/\tau_s$ is added (at
+    rest it sticks). A fixed step `dt` survives when $|\lambda|\,dt \le$ `STABLE_LAMBDA_DT`.
+    """
+    from .models.rigid_ring import TAU_SLIDE
+
+    a = np.asarray(_state_matrix(p, cfg, float(load)))
+    if not np.all(np.isfinite(a)):
+        return math.inf
+    return max(float(np.max(np.abs(np.linalg.eigvals(a)))), 1.0 / TAU_SLIDE)
+
+
+def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
+    """The scenario's integration step (s), checked against the output sampling and the tyre's fastest mode."""
+    explicit = scn.dt is not None
+    dt = _positive("dt", scn.dt) if explicit else Solver().dt
+    what = f"--dt = {dt:g} s" + ("" if explicit else " (the default)")
+    n_samples = int(round(scn.duration * scn.sample_rate)) + 1  # as simulate.sample_times
+    if not 2 <= n_samples <= MAX_SAMPLES:
+        raise ValueError(f"--sample-rate = {scn.sample_rate:g} Hz over --duration {scn.duration:g} s gives "
+                         f"{n_samples} output samples; it must give 2 .. {MAX_SAMPLES}")
+    if dt > (1.0 + 1e-9) / scn.sample_rate:
+        raise ValueError(f"{what} must be <= 1 / --sample-rate = {1.0 / scn.sample_rate:g} s "
+                         f"(at least one step per output sample)")
+    if scn.duration / dt > MAX_STEPS:
+        raise ValueError(f"{what} over --duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
+                         f"at most {MAX_STEPS} are allowed")
+    rate = fastest_rate(p, cfg, scn.load)
+    if not rate * dt <= STABLE_LAMBDA_DT:
+        raise ValueError(
+            f"{what} is more than the model can survive: the fastest mode of the linearised tyre has "
+            f"|lambda| = {rate:.4g} 1/s, so |lambda| dt = {rate * dt:.3g} exceeds the Tsit5 stability limit "
+            f"{STABLE_LAMBDA_DT:g}; use --dt <= {STABLE_LAMBDA_DT / rate:.3g} s")
+    return dt
+
+
+def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None, rig: Optional[str] = None):
+    """Tyre and quarter-car parameters from a built-in name or a TOML file, with overrides.
+
+    A built-in quarter car that cannot carry `load` (body mass <= 0) is an error only when
+    `rig` is "quarter-car"; otherwise `qc` is then None. A tyre without quarter-car data gets
+    one from the overrides when they give all of m_body, k_susp, c_susp, m_unsprung.
+    """
     if name_or_file in TYRE_NAMES:
-        p, qc = tyre(name_or_file, load), quarter_car(name_or_file, load)
+        p = tyre(name_or_file, load)
+        try:
+            qc = quarter_car(name_or_file, load)
+        except ValueError:
+            if rig == "quarter-car":
+                raise
+            qc = None  # a fixed axle has no use for it: a light load is no error there
     elif os.path.isfile(name_or_file):
         d = load_params_file(name_or_file)
         missing = [n for n in PARAM_NAMES if n not in d]
@@ -78,7 +161,11 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None)
     else:
         raise ValueError(f"--tyre {name_or_file!r} is neither a built-in tyre ({', '.join(TYRE_NAMES)}) nor a file")
     if params_file is not None:
-        p, qc = apply_overrides(p, qc, load_params_file(params_file))
+        overrides = load_params_file(params_file)
+        qc_names = tuple(QuarterCarParams.__annotations__)
+        if qc is None and all(n in overrides for n in qc_names):
+            qc = QuarterCarParams(**{n: overrides[n] for n in qc_names})
+        p, qc = apply_overrides(p, qc, overrides)
     return p, qc
 
 
@@ -90,11 +177,19 @@ def build_road(scn: Scenario, p: TyreParams):
         for k in opts:
             if k not in allowed:
                 raise ValueError(f"road option --{k} does not apply to --road {scn.road} (it takes {', '.join('--' + a for a in allowed)})")
+        if scn.road == "step" and "height" not in opts:
+            raise ValueError("--road step needs --height (the step height, m; > 0)")
         t_obs = scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle
         if not (0 <= t_obs <= scn.duration):
             raise ValueError(f"--t-obstacle = {t_obs!r} must lie within 0 .. --duration ({scn.duration:g} s)")
         reach = float(p.a_e) + float(p.l_s) + 0.05
         travel = scn.speed * max(t_obs, scn.duration - t_obs)
+        n_road = 2.0 * (travel + reach) / roads.DEFAULT_DX
+        if n_road > MAX_ROAD_SAMPLES:
+            raise ValueError(
+                f"--speed = {scn.speed_kmh:g} km/h over --duration {scn.duration:g} s needs {2 * (travel + reach):.4g} m "
+                f"of road, {n_road:.3g} samples at {roads.DEFAULT_DX:g} m (at most {MAX_ROAD_SAMPLES:.3g}): "
+                f"lower the speed or the duration")
         profile = roads.build(scn.road, x_ref=0.0, margin=travel + reach, **opts)
         x_start = -scn.speed * t_obs
         z_start = 0.0
@@ -103,7 +198,13 @@ def build_road(scn: Scenario, p: TyreParams):
             raise ValueError(f"road options ({', '.join(opts)}) apply to built-in roads only, not to --road {scn.road}")
         if not os.path.isfile(scn.road):
             raise ValueError(f"--road {scn.road!r} is neither a built-in road ({', '.join(ROAD_NAMES)}) nor a CSV file")
-        profile = roads.from_csv(scn.road)
+        if scn.t_obstacle is not None:
+            raise ValueError(f"--t-obstacle = {scn.t_obstacle!r} applies to built-in roads only, not to --road {scn.road} "
+                             f"(a road file starts under the wheel at its first x)")
+        try:
+            profile = roads.from_csv(scn.road)
+        except UnicodeDecodeError as e:
+            raise ValueError(f"--road {scn.road}: not UTF-8 text ({e.reason} at byte {e.start})") from None
         x = np.asarray(profile.x)
         x_start = float(x[0])
         z_start = float(np.asarray(profile.z)[0])
@@ -140,15 +241,16 @@ def build(scn: Scenario) -> Built:
     _positive("sample-rate", scn.sample_rate)
     if scn.duration > 60:
         raise ValueError(f"--duration = {scn.duration:g} s must be <= 60 s")
-    p, qc = load_tyre(scn.tyre, scn.load, scn.params_file)
+    p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
     if scn.rig == "quarter-car" and qc is None:
         raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, k_susp, c_susp, m_unsprung in --params")
     if scn.rig == "quarter-car" and qc.m_unsprung <= float(p.m_ring + p.m_tread):
         raise ValueError(f"m_unsprung = {qc.m_unsprung:g} kg must exceed the tyre's ring + tread mass ({float(p.m_ring + p.m_tread):g} kg)")
     cfg = MODELS[scn.model]
+    dt = check_step(scn, p, cfg)
     profile, eff, x_start, z_start = build_road(scn, p)
     rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
-    solver = Solver() if scn.dt is None else Solver(dt=_positive("dt", scn.dt))
+    solver = Solver(dt=dt)
     run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver))
     run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, adjoint=diffrax.ForwardMode()))
     return Built(scn, p, qc if scn.rig == "quarter-car" else None, cfg, rig, profile, eff, run, run_fwd)

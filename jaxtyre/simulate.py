@@ -6,7 +6,7 @@ and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed
 `jax.vmap`-ed over a population of parameter sets and differentiated.
 
 Solver choice (measured, see the README): a fixed-step 5th-order Tsitouras
-Runge-Kutta (`diffrax.Tsit5` with `ConstantStepSize`) at `dt = 5e-5` s. Under
+Runge-Kutta (`diffrax.Tsit5` with `ConstantStepSize`) at `dt = 1e-4` s. Under
 `vmap`, an adaptive controller advances every member with the same number of
 steps as the slowest one and pays for rejected steps and the controller logic, so a
 fixed step that is stable for the stiffest plausible member is cheaper; the
@@ -25,7 +25,7 @@ from jax.flatten_util import ravel_pytree
 
 from .models.rigid_ring import Couplings
 
-DEFAULT_DT = 5.0e-5  # s
+DEFAULT_DT = 1.0e-4  # s
 DEFAULT_SAMPLE_RATE = 2000.0  # Hz
 
 
