@@ -1,0 +1,440 @@
+"""The `jaxtyre simulate` command line against the public contract (design.md).
+
+Every check reads the numbers back from the files the command wrote (trace.csv,
+summary.json, trace.png), not from the library's internals. The commands run
+in-process (`jaxtyre.cli.main`) so that they share one JAX runtime; one test runs
+the installed console script to prove the exit status reaches the shell.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import subprocess
+import sys
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from jaxtyre.cli import main
+from jaxtyre.simulate import DEFAULT_DT
+
+# Start JAX's backend now, outside any captured stream: a backend's one-time start-up
+# warning (printed on some machines) must not count as a line of a command's stderr.
+jax.devices()
+
+LOAD = 5778.0  # N, the Frey cleat test
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+BASE_COLUMNS = ["t_s", "x_m", "Fx_N", "Fz_N"]
+QC_COLUMNS = ["z_axle_m", "az_axle_ms2", "z_body_m", "az_body_ms2"]
+
+
+# --------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------
+
+
+def cli(*args) -> tuple[int, str, str]:
+    """Run `jaxtyre ARGS` in-process; (exit status, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            rc = main([str(a) for a in args])
+        except SystemExit as e:  # argparse errors
+            rc = e.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def read_trace(folder) -> tuple[list[str], dict[str, np.ndarray]]:
+    with open(os.path.join(folder, "trace.csv"), newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    data = np.array([[float(c) for c in r] for r in rows[1:]])
+    return header, {name: data[:, i] for i, name in enumerate(header)}
+
+
+def read_summary(folder) -> dict:
+    with open(os.path.join(folder, "summary.json")) as fh:
+        return json.load(fh)
+
+
+def assert_png(path) -> None:
+    raw = Path(path).read_bytes()
+    assert raw[:8] == PNG_SIGNATURE, f"{path} is not a PNG"
+    assert raw[12:16] == b"IHDR"
+    width, height = int.from_bytes(raw[16:20], "big"), int.from_bytes(raw[20:24], "big")
+    assert width >= 200 and height >= 150
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)  # decodes the whole file: truncation would fail here
+    assert img.shape[:2] == (height, width)
+    assert float(np.ptp(img[..., :3])) > 0  # not a blank canvas
+
+
+def simulate_ok(out, *args) -> tuple[list[str], dict, dict]:
+    """Run `simulate ARGS --out OUT`, check the three files; (header, columns, summary)."""
+    rc, stdout, stderr = cli("simulate", *args, "--out", out)
+    assert rc == 0, stderr
+    assert sorted(p.name for p in Path(out).iterdir()) == ["summary.json", "trace.csv", "trace.png"]
+    header, cols = read_trace(out)
+    summary = read_summary(out)
+    assert_png(os.path.join(out, "trace.png"))
+    assert header[:4] == BASE_COLUMNS
+    for name, v in cols.items():
+        assert np.all(np.isfinite(v)), f"{name} has non-finite samples"
+    assert summary["ok"] is True
+    assert summary["features"]["all_finite"] is True
+    if summary["rig"] == "fixed-axle":  # settled on the flat lead-in: the static load
+        assert abs(cols["Fz_N"][0] - summary["load_N"]) <= 0.02 * summary["load_N"]
+    return header, cols, summary
+
+
+_ACCEPTANCE: dict[str, Path] = {}
+
+
+def acceptance_run(model: str, tmp_path_factory) -> Path:
+    """The issue's acceptance case for `model`, run once per session."""
+    if model not in _ACCEPTANCE:
+        out = tmp_path_factory.mktemp(f"accept_{model}") / "out"
+        rc, stdout, stderr = cli("simulate", "--model", model, "--tyre", "frey_ps2", "--rig", "fixed-axle",
+                                 "--road", "cleat", "--speed", 10, "--load", LOAD, "--duration", 0.5, "--out", out)
+        assert rc == 0, stderr
+        assert stderr == ""
+        assert str(out) in stdout  # the one-line report names the folder
+        _ACCEPTANCE[model] = out
+    return _ACCEPTANCE[model]
+
+
+# --------------------------------------------------------------------------
+# the acceptance case
+# --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["rrt10", "rrt8", "rrt7"])
+def test_acceptance_cleat(model, tmp_path_factory):
+    out = acceptance_run(model, tmp_path_factory)
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trace.csv", "trace.png"]
+
+    text = (out / "trace.csv").read_text()
+    assert text.startswith("t_s,x_m,Fx_N,Fz_N")
+    header, cols = read_trace(out)
+    assert len(set(header)) == len(header)
+    t, x, fx, fz = (cols[c] for c in BASE_COLUMNS)
+    for name, v in cols.items():
+        assert np.all(np.isfinite(v)), name
+    # sampled like a measurement: uniform time from 0 to the duration, 2000 Hz by default
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.5)
+    assert np.allclose(np.diff(t), 1 / 2000.0)
+    # x_m: distance travelled by the wheel centre at 10 km/h
+    assert x[0] == 0.0 and np.allclose(x, 10 / 3.6 * t, atol=1e-9)
+
+    static = fz[0]
+    assert abs(static - LOAD) <= 0.02 * LOAD
+    assert fz.max() >= 1.05 * static  # the cleat raises the wheel load
+    i_min, i_max = int(np.argmin(fx)), int(np.argmax(fx))
+    assert fx[i_min] < 0 < fx[i_max]
+    assert t[i_min] < t[i_max]  # pushed back first, then forward
+    # the impact comes near the time the wheel centre passes the cleat (t_obstacle = duration / 2)
+    assert 0.15 < t[int(np.argmax(fz))] < 0.35
+
+    s = read_summary(out)
+    for key in ("wall_s", "compile_s", "run_s"):
+        assert isinstance(s[key], float) and s[key] >= 0.0, key
+    assert s["wall_s"] >= s["compile_s"] + s["run_s"]
+    assert s["ok"] is True
+    f = s["features"]
+    assert f["Fz_max_N"] == pytest.approx(fz.max(), rel=1e-12)
+    assert f["Fx_min_N"] == pytest.approx(fx.min(), rel=1e-12)
+    assert f["t_Fx_min_s"] < f["t_Fx_max_s"]
+    assert s["model"] == model and s["load_N"] == LOAD
+
+    assert_png(out / "trace.png")
+    assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
+
+
+def test_models_differ_where_they_should(tmp_path_factory):
+    """RRT8 deletes the ring's rotational coupling, RRT7 also c_z: the traces are not copies."""
+    fz = {m: read_trace(acceptance_run(m, tmp_path_factory))[1]["Fz_N"] for m in ("rrt10", "rrt8", "rrt7")}
+    assert np.max(np.abs(fz["rrt10"] - fz["rrt8"])) > 1.0
+    assert np.max(np.abs(fz["rrt8"] - fz["rrt7"])) > 1e-3
+    removed = {m: read_summary(acceptance_run(m, tmp_path_factory))["removed_parameters"] for m in fz}
+    assert removed["rrt10"] == []
+    assert set(removed["rrt8"]) == {"k_theta", "c_theta"}
+    assert set(removed["rrt7"]) == {"k_theta", "c_theta", "c_z"}
+
+
+# --------------------------------------------------------------------------
+# quarter car, road variants, parameter files
+# --------------------------------------------------------------------------
+
+
+def test_quarter_car_bump(tmp_path):
+    out = tmp_path / "qc"
+    header, cols, s = simulate_ok(out, "--rig", "quarter-car", "--road", "bump", "--speed", 20,
+                                  "--duration", 0.3, "--sample-rate", 1000)
+    assert header[:4] == BASE_COLUMNS
+    for c in QC_COLUMNS:
+        assert c in header, c
+    z_axle, z_body = cols["z_axle_m"], cols["z_body_m"]
+    assert abs(z_axle[0]) < 1e-9 and abs(z_body[0]) < 1e-9  # displacements from static
+    assert np.ptp(z_axle) > 0.01  # a 10 cm bump lifts the axle by centimetres
+    assert np.max(np.abs(cols["az_axle_ms2"])) > 1.0
+    assert np.ptp(z_body) > 0.0
+    assert s["quarter_car"] is not None and s["quarter_car"]["m_unsprung"] > 0
+    # the wheel load at rest is what the quarter car's weight puts on the wheel (within 2 %)
+    assert abs(cols["Fz_N"][0] - LOAD) <= 0.02 * LOAD
+
+
+def test_quarter_car_from_params_file(tmp_path):
+    """A tyre without quarter-car data gets one from --params when the file gives all four values.
+
+    (Checked on the built scenario, without a solve: test_quarter_car_bump runs the rig.)
+    """
+    from jaxtyre.scenario import Scenario, build
+
+    qc = tmp_path / "qc.toml"
+    qc.write_text("m_body = 400.0\nk_susp = 30000.0\nc_susp = 2000.0\nm_unsprung = 45.0\n")
+    b = build(Scenario(rig="quarter-car", tyre="tno_205_60r15", params_file=str(qc), road="bump",
+                       speed_kmh=20.0, duration=0.3, sample_rate=1000.0))
+    assert b.qc.to_dict() == {"m_body": 400.0, "k_susp": 30000.0, "c_susp": 2000.0, "m_unsprung": 45.0}
+    # three of the four are not enough: the error names what is missing
+    qc.write_text("m_body = 400.0\nk_susp = 30000.0\nc_susp = 2000.0\n")
+    rc, stdout, stderr = cli("simulate", "--rig", "quarter-car", "--tyre", "tno_205_60r15", "--params", qc,
+                             "--out", tmp_path / "out")
+    assert_one_error_line(rc, stdout, stderr, ["m_body"])
+    assert not (tmp_path / "out").exists()
+
+
+def test_light_load_is_no_quarter_car_error_on_the_fixed_axle():
+    """frey_ps2's quarter car cannot carry 300 N (body mass < 0); the fixed axle does not need it."""
+    from jaxtyre.scenario import Scenario, build
+
+    b = build(Scenario(load=300.0, dt=5e-6, duration=0.3, sample_rate=1000.0))
+    assert b.qc is None and b.scenario.load == 300.0
+
+
+def test_road_step(tmp_path):
+    header, cols, s = simulate_ok(tmp_path / "out", "--road", "step", "--height", 0.01, "--speed", 30,
+                                  "--duration", 0.4, "--sample-rate", 1000)
+    fz = cols["Fz_N"]
+    # up a 1 cm step on a fixed axle the tyre is compressed 1 cm more: a lasting rise in load
+    tail = fz[int(0.9 * len(fz)):]
+    assert tail.mean() > 1.2 * fz[0]
+    assert s["road_options"] == {"height": 0.01}
+
+
+def test_road_rumble(tmp_path):
+    header, cols, s = simulate_ok(tmp_path / "out", "--road", "rumble", "--depth", 0.01, "--count", 5,
+                                  "--speed", 30, "--duration", 0.4, "--sample-rate", 1000)
+    fz = cols["Fz_N"]
+    assert fz.min() < 0.98 * fz[0]  # the grooves unload the wheel
+    assert s["road_options"] == {"depth": 0.01, "count": 5}
+
+
+def test_road_csv_file(tmp_path):
+    """A sampled road (x_m, z_m) with a 1 cm bump; also runs a non-default, stable --dt."""
+    x = np.linspace(-1.0, 6.0, 1401)
+    z = np.where(np.abs(x - 1.0) < 0.1, 0.005 * (1 + np.cos(np.pi * (x - 1.0) / 0.1)), 0.0)
+    path = tmp_path / "road.csv"
+    path.write_text("x_m,z_m\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(x, z)))
+    header, cols, s = simulate_ok(tmp_path / "out", "--road", path, "--speed", 30, "--duration", 0.4,
+                                  "--sample-rate", 1000, "--dt", DEFAULT_DT / 2)
+    fz = cols["Fz_N"]
+    assert fz.max() > 1.05 * fz[0]
+    assert s["solver"]["dt_s"] == DEFAULT_DT / 2
+    # x_m is the distance travelled, from 0, whatever the file's first x
+    assert cols["x_m"][0] == 0.0 and cols["x_m"][-1] == pytest.approx(30 / 3.6 * 0.4)
+
+
+def test_cleat_bevel(tmp_path_factory, tmp_path):
+    header, cols, s = simulate_ok(tmp_path / "out", "--road", "cleat", "--bevel", 0.003, "--speed", 10,
+                                  "--load", LOAD, "--duration", 0.5)
+    sharp = read_trace(acceptance_run("rrt10", tmp_path_factory))[1]
+    assert s["road_options"] == {"bevel": 0.003}
+    fz, fx = cols["Fz_N"], cols["Fx_N"]
+    assert fz.max() >= 1.05 * fz[0]
+    assert fx.min() < 0 < fx.max()
+    # a chamfered cleat is a different road: the trace differs from the sharp one
+    assert np.max(np.abs(fz - sharp["Fz_N"])) > 1.0
+
+
+def test_params_override_changes_result_and_is_echoed(tmp_path_factory, tmp_path):
+    base_dir = acceptance_run("rrt10", tmp_path_factory)
+    base = read_summary(base_dir)
+    k_z = 2.0 * base["params"]["k_z"]
+    toml = tmp_path / "stiff.toml"
+    toml.write_text(f"# doubled sidewall vertical stiffness\nk_z = {k_z!r}\n")
+    out = tmp_path / "out"
+    header, cols, s = simulate_ok(out, "--model", "rrt10", "--tyre", "frey_ps2", "--rig", "fixed-axle",
+                                  "--road", "cleat", "--speed", 10, "--load", LOAD, "--duration", 0.5,
+                                  "--params", toml)
+    assert s["params"]["k_z"] == k_z
+    others = {n: v for n, v in s["params"].items() if n != "k_z"}
+    assert others == {n: v for n, v in base["params"].items() if n != "k_z"}
+    fz_max_base = read_trace(base_dir)[1]["Fz_N"].max()
+    fz_max = cols["Fz_N"].max()
+    assert abs(cols["Fz_N"][0] - LOAD) <= 0.02 * LOAD  # still the static load
+    assert abs(fz_max - fz_max_base) > 0.005 * fz_max_base  # a stiffer sidewall changes the peak
+
+
+# --------------------------------------------------------------------------
+# bad input: exit 2, one line naming the value, no traceback, nothing in --out
+# --------------------------------------------------------------------------
+
+# name -> (file name -> contents) written into the test's folder before the run
+FILES = {
+    "unknown.toml": "k_x = 1.0e6\nfoo = 3.0\n",
+    "negative.toml": "k_z = -5.0\n",
+    "nan.toml": "k_x = nan\n",
+    "syntax.toml": "k_x = = 3\n",
+    "stiff_contact.toml": "k_contact = 1.0e12\n",
+    "unsorted.csv": "x_m,z_m\n0.0,0.0\n2.0,0.0\n1.0,0.0\n9.0,0.0\n",
+    "nan.csv": "x_m,z_m\n-1.0,0.0\n0.0,nan\n9.0,0.0\n",
+    "nocolumn.csv": "x_m,height_m\n-1.0,0.0\n9.0,0.0\n",
+    "good.csv": "x_m,z_m\n-1.0,0.0\n9.0,0.0\n",
+}
+
+S = ("simulate", "--duration", 0.3, "--sample-rate", 1000)
+
+# (id, arguments with {d} for the folder of the files, what the error line must name)
+BAD = [
+    ("unknown-model", S + ("--model", "rrt99"), ["rrt99", "--model"]),
+    ("unknown-tyre", S + ("--tyre", "michelin_x"), ["michelin_x", "--tyre"]),
+    ("unknown-rig", S + ("--rig", "drum"), ["drum", "--rig"]),
+    ("unknown-road", S + ("--road", "moon"), ["moon", "--road"]),
+    ("negative-speed", S + ("--speed", -5), ["--speed", "-5"]),
+    ("infinite-speed", S + ("--speed", "inf"), ["--speed", "inf"]),
+    ("zero-load", S + ("--load", 0), ["--load", "0"]),
+    ("negative-load", S + ("--load", -100), ["--load", "-100"]),
+    ("nan-load", S + ("--load", "nan"), ["--load", "nan"]),
+    ("zero-duration", ("simulate", "--duration", 0), ["--duration", "0"]),
+    ("negative-duration", ("simulate", "--duration", -1), ["--duration", "-1"]),
+    ("nan-duration", ("simulate", "--duration", "nan"), ["--duration", "nan"]),
+    ("params-unknown-name", S + ("--params", "{d}/unknown.toml"), ["unknown.toml", "foo"]),
+    ("params-negative", S + ("--params", "{d}/negative.toml"), ["negative.toml", "k_z", "-5"]),
+    ("params-nan", S + ("--params", "{d}/nan.toml"), ["nan.toml", "k_x", "nan"]),
+    ("params-syntax", S + ("--params", "{d}/syntax.toml"), ["syntax.toml", "TOML"]),
+    ("params-missing", S + ("--params", "{d}/absent.toml"), ["absent.toml"]),
+    ("road-unsorted", S + ("--road", "{d}/unsorted.csv"), ["unsorted.csv", "increasing"]),
+    ("road-nan", S + ("--road", "{d}/nan.csv"), ["nan.csv", "z_m", "nan"]),
+    ("road-missing-column", S + ("--road", "{d}/nocolumn.csv"), ["nocolumn.csv", "z_m"]),
+    ("road-too-short", S + ("--road", "{d}/good.csv", "--speed", 200), ["good.csv", "--duration"]),
+    ("option-not-for-road", S + ("--road", "cleat", "--depth", 0.01), ["--depth", "cleat"]),
+    ("option-not-for-file-road", S + ("--road", "{d}/good.csv", "--height", 0.01), ["height", "good.csv"]),
+    ("t-obstacle-with-file-road", S + ("--road", "{d}/good.csv", "--t-obstacle", 0.1), ["--t-obstacle", "0.1"]),
+    ("negative-cleat-height", S + ("--road", "cleat", "--height", -0.01), ["height", "-0.01"]),
+    ("rumble-count-zero", S + ("--road", "rumble", "--count", 0), ["count", "0"]),
+    ("rumble-count-not-int", S + ("--road", "rumble", "--count", "x"), ["--count", "'x'"]),
+    ("step-without-height", S + ("--road", "step"), ["--height", "step"]),
+    ("t-obstacle-late", S + ("--t-obstacle", 5), ["--t-obstacle", "5"]),
+    ("t-obstacle-negative", S + ("--t-obstacle", -0.1), ["--t-obstacle", "-0.1"]),
+    ("quarter-car-without-data", S + ("--rig", "quarter-car", "--tyre", "tno_205_60r15"),
+     ["quarter-car", "tno_205_60r15"]),
+    ("dt-coarser-than-samples", ("simulate", "--duration", 0.3, "--dt", 0.01), ["--dt", "0.01", "--sample-rate"]),
+    ("dt-unstable", S + ("--dt", 4e-4), ["--dt", "0.0004", "stability limit 2.5"]),
+    ("dt-default-unstable-for-params", S + ("--params", "{d}/stiff_contact.toml"),
+     ["--dt", f"{DEFAULT_DT:g} s (the default)", "stability limit 2.5"]),
+    ("dt-nan", S + ("--dt", "nan"), ["--dt", "nan"]),
+    ("dt-negative", S + ("--dt", "-0.00001"), ["--dt", "-1e-05"]),
+    ("too-many-samples", ("simulate", "--duration", 0.3, "--sample-rate", 1e9), ["--sample-rate", "1e+09"]),
+    ("too-few-samples", ("simulate", "--duration", 0.3, "--sample-rate", 1), ["--sample-rate", "1 Hz"]),
+    ("nan-sample-rate", ("simulate", "--sample-rate", "nan"), ["--sample-rate", "nan"]),
+    ("unknown-option", S + ("--bogus", 1), ["--bogus"]),
+    ("tyre-light-for-quarter-car", S + ("--rig", "quarter-car", "--load", 100), ["100", "m_body"]),
+]
+
+
+def _write_files(folder: Path) -> None:
+    for name, text in FILES.items():
+        (folder / name).write_text(text)
+
+
+def _expand(args, folder) -> list[str]:
+    return [str(a).replace("{d}", str(folder)) for a in args]
+
+
+def assert_one_error_line(rc, stdout, stderr, names) -> None:
+    assert rc == 2, f"exit status {rc}, stderr {stderr!r}"
+    assert "Traceback" not in stderr and "Traceback" not in stdout
+    lines = stderr.splitlines()
+    assert len(lines) == 1 and stderr.endswith("\n"), f"want one line, got {stderr!r}"
+    assert lines[0].startswith("jaxtyre")
+    assert "error" in lines[0]
+    for n in names:
+        assert n in lines[0], f"{n!r} not named in {lines[0]!r}"
+
+
+@pytest.mark.parametrize("args, names", [pytest.param(a, n, id=i) for i, a, n in BAD])
+def test_bad_input(args, names, tmp_path):
+    _write_files(tmp_path)
+    out = tmp_path / "out"
+    rc, stdout, stderr = cli(*_expand(args, tmp_path), "--out", out)
+    assert_one_error_line(rc, stdout, stderr, names)
+    assert not out.exists(), "--out was created for a command that failed on its input"
+
+
+@pytest.mark.parametrize("case", ["unknown-model", "params-negative", "road-unsorted", "dt-unstable",
+                                  "quarter-car-without-data"])
+def test_bad_input_leaves_existing_out_alone(case, tmp_path):
+    """An --out folder that exists keeps exactly what it had (no new files, no *.tmp)."""
+    args, names = next((a, n) for i, a, n in BAD if i == case)
+    _write_files(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "trace.csv").write_text("t_s,x_m,Fx_N,Fz_N\n0,0,0,1\n")  # an earlier result
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    rc, stdout, stderr = cli(*_expand(args, tmp_path), "--out", out)
+    assert_one_error_line(rc, stdout, stderr, names)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_step_limit_is_the_linearised_tyres_fastest_mode():
+    """The dt rule: |lambda_max| dt <= 2.5, lambda_max from the loaded linearisation (as jaxtyre.modes has it)."""
+    from jaxtyre.models.rigid_ring import MODELS, TAU_SLIDE
+    from jaxtyre.modes import linearise
+    from jaxtyre.scenario import STABLE_LAMBDA_DT, Scenario, check_step, fastest_rate
+    from jaxtyre.tyres import tyre
+
+    p, cfg = tyre("frey_ps2", LOAD), MODELS["rrt10"]
+    a, _ = linearise(p, cfg, "loaded", LOAD)
+    lam = max(float(np.max(np.abs(np.linalg.eigvals(a)))), 1 / TAU_SLIDE)
+    rate = fastest_rate(p, cfg, LOAD)
+    assert rate == pytest.approx(lam, rel=1e-9)
+    limit = STABLE_LAMBDA_DT / rate
+    assert DEFAULT_DT < limit  # the default step serves the reference tyre
+    assert check_step(Scenario(dt=0.99 * limit), p, cfg) == 0.99 * limit
+    with pytest.raises(ValueError, match="stability limit"):
+        check_step(Scenario(dt=1.01 * limit), p, cfg)
+
+
+def test_out_is_a_file(tmp_path):
+    target = tmp_path / "taken"
+    target.write_text("not a folder\n")
+    rc, stdout, stderr = cli(*S, "--out", target)
+    assert_one_error_line(rc, stdout, stderr, ["--out", "taken"])
+    assert target.read_text() == "not a folder\n"
+
+
+def test_no_command():
+    rc, stdout, stderr = cli()
+    assert rc == 2 and len(stderr.splitlines()) == 1 and "simulate" in stderr
+
+
+def test_console_script_exit_status(tmp_path):
+    """The installed `jaxtyre` script: exit status 2 and one stderr line reach the shell."""
+    script = Path(sys.executable).with_name("jaxtyre")
+    if not script.exists():
+        pytest.skip(f"console script not installed next to {sys.executable}")
+    out = tmp_path / "X"
+    r = subprocess.run([str(script), "simulate", "--speed", "-1", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.splitlines()) == 1, r.stderr
+    assert "--speed" in r.stderr and "-1" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
