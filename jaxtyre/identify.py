@@ -165,7 +165,7 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
             fx, fz, ok_t = t.forces(p, forward_mode)
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             ok = ok & ok_t
-        return jnp.where(ok & jnp.isfinite(total), total, PENALTY)
+        return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
 
     return f
 

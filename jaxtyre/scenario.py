@@ -127,6 +127,15 @@ def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
         raise ValueError(f"{what} over --duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
                          f"at most {MAX_STEPS} are allowed")
     rate = fastest_rate(p, cfg, scn.load)
+    if not explicit and rate * dt > STABLE_LAMBDA_DT:
+        # the default step is too long for this tyre (a light load shrinks the tread mass):
+        # take the longest step with a 20 % margin that divides the output interval
+        per_sample = math.ceil((1.0 / scn.sample_rate) / (0.8 * STABLE_LAMBDA_DT / rate))
+        dt = (1.0 / scn.sample_rate) / per_sample
+        what = f"the automatic step {dt:g} s"
+        if scn.duration / dt > MAX_STEPS:
+            raise ValueError(f"the tyre's fastest mode (|lambda| = {rate:.4g} 1/s) needs a step of {dt:.3g} s: "
+                             f"{scn.duration / dt:.3g} steps over --duration {scn.duration:g} s, more than {MAX_STEPS}")
     if not rate * dt <= STABLE_LAMBDA_DT:
         raise ValueError(
             f"{what} is more than the model can survive: the fastest mode of the linearised tyre has "
@@ -227,6 +236,8 @@ class Built:
     road: object
     run: object  # jitted simulator (reverse-mode differentiable)
     run_fwd: object  # the same, differentiable in forward mode (jax.jvp / jax.jacfwd)
+    dt: float  # s, integration step
+    t_start: float  # s, the integration starts here (the wheel rests until then)
 
 
 def build(scn: Scenario) -> Built:
@@ -251,9 +262,32 @@ def build(scn: Scenario) -> Built:
     profile, eff, x_start, z_start = build_road(scn, p)
     rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
     solver = Solver(dt=dt)
-    run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver))
-    run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, adjoint=diffrax.ForwardMode()))
-    return Built(scn, p, qc if scn.rig == "quarter-car" else None, cfg, rig, profile, eff, run, run_fwd)
+    t_start = quiet_until(eff, x_start, scn.speed, scn.duration)
+    run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, t_start=t_start))
+    run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver,
+                                     adjoint=diffrax.ForwardMode(), t_start=t_start))
+    return Built(scn, p, qc if scn.rig == "quarter-car" else None, cfg, rig, profile, eff, run, run_fwd,
+                 dt, t_start)
+
+
+QUIET_MARGIN = 0.005  # s, integration starts this long before the road first changes
+
+
+def quiet_until(road, x_start: float, speed: float, duration: float) -> float:
+    """Time (s) until which the wheel, resting in static equilibrium, meets only flat road.
+
+    The effective road is exactly zero (height, slope and its derivative) where the cams
+    touch only the flat lead-in; the contact point moves at `speed` from `x_start`, so
+    until it reaches the first non-flat sample less `QUIET_MARGIN` nothing can happen.
+    """
+    if speed <= 0:
+        return 0.0
+    x = np.asarray(road.x)
+    busy = (np.asarray(road.w) != 0) | (np.asarray(road.tan_beta) != 0) | (np.asarray(road.dwdx) != 0)
+    if not busy.any():
+        return 0.0
+    t = (float(x[busy].min()) - x_start) / speed - QUIET_MARGIN
+    return float(min(max(t, 0.0), duration))
 
 
 def simulate(scn: Scenario):
@@ -273,7 +307,7 @@ def simulate(scn: Scenario):
         "removed_parameters": list(b.cfg.removed),
         "ok": bool(tr.ok), "features": trace_features(cols),
         "params": b.params.to_dict(), "quarter_car": b.qc.to_dict() if b.qc is not None else None,
-        "solver": {"kind": "fixed", "method": "Tsit5", "dt_s": scn.dt or Solver().dt},
+        "solver": {"kind": "fixed", "method": "Tsit5", "dt_s": b.dt, "t_start_s": b.t_start},
         "build_s": t1 - t0, "compile_s": t2 - t1, "run_s": t3 - t2,
     }
     return cols, summary, b

@@ -21,12 +21,14 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from .models.rigid_ring import Couplings
 
 DEFAULT_DT = 1.0e-4  # s
 DEFAULT_SAMPLE_RATE = 2000.0  # Hz
+MAX_FORCE = 1.0e8  # N: a trace beyond it is a failed solve (the comparison is False for NaN too)
 
 
 class Solver(eqx.Module):
@@ -62,19 +64,25 @@ def sample_times(duration: float, sample_rate: float):
 
 def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE,
                    solver: Solver = Solver(), initial=None, return_states: bool = False,
-                   adjoint=None):
+                   adjoint=None, t_start: float = 0.0):
     """Build `run(p, qc, road) -> Trace` for a rig, a model configuration and a solver.
 
     `p`: `TyreParams`; `qc`: `QuarterCarParams` or None (fixed axle); `road`: the
     `EffectiveRoad` tables. Pure and traceable: jit, vmap and grad it.
     `initial(p, qc) -> (State, Setup)` replaces the rig's static start (tests use it);
     with `return_states` the function returns `(Trace, states)`.
+    `t_start` (s): integrate from the first output sample at or after it, holding the
+    initial state before. Exact when the start is a static equilibrium that nothing
+    disturbs before `t_start` (the flat lead-in: `scenario.quiet_until` finds it); it
+    saves the steps of the lead-in.
     `adjoint`: how diffrax differentiates the solve. The default,
     `diffrax.RecursiveCheckpointAdjoint()`, supports reverse mode (`jax.grad`,
     `jax.jacrev`) only; pass `diffrax.ForwardMode()` for `jax.jvp` / `jax.jacfwd`
     (see `jaxtyre.sensitivity`).
     """
     ts = sample_times(duration, sample_rate)
+    i0 = min(int(np.searchsorted(np.asarray(ts), t_start)), len(ts) - 2) if t_start > 0 else 0
+    t0 = float(np.asarray(ts)[i0])
     start = rig.initial if initial is None else initial
 
     def run(p, qc, road) -> Trace:
@@ -93,18 +101,21 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
         term = diffrax.ODETerm(vector_field)
         if solver.kind == "fixed":
             controller = diffrax.ConstantStepSize()
-            max_steps = int(duration / solver.dt) + 10
+            max_steps = int((duration - t0) / solver.dt) + 10
         else:
             controller = diffrax.PIDController(rtol=solver.rtol, atol=solver.atol)
             max_steps = solver.max_steps
         sol = diffrax.diffeqsolve(
-            term, diffrax.Tsit5(scan_kind=solver.scan_kind), 0.0, duration, solver.dt, y0_flat,
+            term, diffrax.Tsit5(scan_kind=solver.scan_kind), t0, duration, solver.dt, y0_flat,
             args=(p, road, setup, qc),
-            saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
+            saveat=diffrax.SaveAt(ts=ts[i0:]), stepsize_controller=controller,
             max_steps=max_steps, throw=False,
             adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         )
-        ys = jax.vmap(unravel)(sol.ys)
+        flat = sol.ys
+        if i0:
+            flat = jnp.concatenate([jnp.broadcast_to(y0_flat, (i0,) + y0_flat.shape), flat])
+        ys = jax.vmap(unravel)(flat)
         trace = _outputs(rig, cfg, p, qc, road, setup, ts, ys, sol.result == diffrax.RESULTS.successful)
         return (trace, ys) if return_states else trace
 
@@ -122,5 +133,6 @@ def _outputs(rig, cfg, p, qc, road, setup, ts, ys, ok) -> Trace:
     z_body = ys.rig.z_s - setup.z_body0
     az_body = dys.rig.vz_s
     fx, fz = fs.fx_rim, fs.fz_rim
-    ok = ok & jnp.all(jnp.isfinite(fx)) & jnp.all(jnp.isfinite(fz))
+    # a blown-up explicit step can stay finite for a while: forces beyond 1e8 N are never physical
+    ok = ok & jnp.all(jnp.abs(fx) < MAX_FORCE) & jnp.all(jnp.abs(fz) < MAX_FORCE)
     return Trace(ts, rims.x - rims.x[0], fx, fz, fs.f_n, z_axle, az_axle, z_body, az_body, ok)

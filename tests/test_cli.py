@@ -210,6 +210,15 @@ def test_quarter_car_from_params_file(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_default_step_adapts_to_a_stiff_tyre(tmp_path):
+    """Without --dt, a tyre whose fastest mode the default step cannot survive gets a shorter step."""
+    params = tmp_path / "stiff.toml"
+    params.write_text("k_contact = 1.0e9\n")
+    _, cols, s = simulate_ok(tmp_path / "out", "--params", str(params), "--duration", 0.3, "--sample-rate", 1000)
+    assert s["solver"]["dt_s"] < DEFAULT_DT
+    assert cols["Fz_N"].max() > 1.05 * cols["Fz_N"][0]
+
+
 def test_light_load_is_no_quarter_car_error_on_the_fixed_axle():
     """frey_ps2's quarter car cannot carry 300 N (body mass < 0); the fixed axle does not need it."""
     from jaxtyre.scenario import Scenario, build
@@ -292,7 +301,7 @@ FILES = {
     "negative.toml": "k_z = -5.0\n",
     "nan.toml": "k_x = nan\n",
     "syntax.toml": "k_x = = 3\n",
-    "stiff_contact.toml": "k_contact = 1.0e12\n",
+    "stiff_contact.toml": "k_contact = 1.0e16\n",
     "unsorted.csv": "x_m,z_m\n0.0,0.0\n2.0,0.0\n1.0,0.0\n9.0,0.0\n",
     "nan.csv": "x_m,z_m\n-1.0,0.0\n0.0,nan\n9.0,0.0\n",
     "nocolumn.csv": "x_m,height_m\n-1.0,0.0\n9.0,0.0\n",
@@ -337,8 +346,8 @@ BAD = [
      ["quarter-car", "tno_205_60r15"]),
     ("dt-coarser-than-samples", ("simulate", "--duration", 0.3, "--dt", 0.01), ["--dt", "0.01", "--sample-rate"]),
     ("dt-unstable", S + ("--dt", 4e-4), ["--dt", "0.0004", "stability limit 2.5"]),
-    ("dt-default-unstable-for-params", S + ("--params", "{d}/stiff_contact.toml"),
-     ["--dt", f"{DEFAULT_DT:g} s (the default)", "stability limit 2.5"]),
+    ("dt-automatic-too-many-steps", S + ("--params", "{d}/stiff_contact.toml"),
+     ["fastest mode", "steps", "--duration"]),
     ("dt-nan", S + ("--dt", "nan"), ["--dt", "nan"]),
     ("dt-negative", S + ("--dt", "-0.00001"), ["--dt", "-1e-05"]),
     ("too-many-samples", ("simulate", "--duration", 0.3, "--sample-rate", 1e9), ["--sample-rate", "1e+09"]),
