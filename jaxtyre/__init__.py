@@ -4,7 +4,14 @@ Float64 is switched on at import: stiffnesses span 1 to 1e8 and the
 identification loss compares forces of order 1e3 N to within 1e-3 N.
 """
 
-import jax as _jax
+import os as _os
+
+# Equinox's runtime checks raise through a host callback, and JAX refuses to put a
+# program with host callbacks in the persistent compilation cache; as NaN they cost
+# nothing and every failure shows up as a non-finite (hence rejected) trace anyway.
+_os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

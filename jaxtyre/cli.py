@@ -176,6 +176,8 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate in normalised log space")
     p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.npz")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--cpu-devices", type=int, default=None,
+                   help="split the CPU into this many JAX devices to shard the population (default: JAX's)")
 
 
 def cmd_fit(a) -> int:
@@ -314,6 +316,13 @@ def main(argv=None) -> int:
     if a.command is None:
         parser.error(f"a command is required: {', '.join(COMMANDS)}")
     try:
+        n_cpu = getattr(a, "cpu_devices", None)
+        if n_cpu is not None:
+            if n_cpu < 1:
+                raise ValueError(f"--cpu-devices = {n_cpu} must be >= 1")
+            import jax
+
+            jax.config.update("jax_num_cpu_devices", n_cpu)  # before the backend starts
         _enable_compilation_cache()
         return COMMANDS[a.command][2](a)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
