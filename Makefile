@@ -16,16 +16,18 @@ $(STAMP): requirements.lock pyproject.toml
 	$(BIN)/pip install -q --disable-pip-version-check --no-deps -e .
 	touch $(STAMP)
 
+# The main job: identify RRT10 on the bundled synthetic cleat test (data/make_synthetic.py).
 demo: install
-	$(BIN)/jaxtyre simulate --model rrt10 --tyre frey_ps2 --rig fixed-axle --road cleat \
-	    --speed 10 --load 5778 --duration 0.5 --out out/demo
-	@echo "wrote out/demo/trace.csv, out/demo/summary.json, out/demo/trace.png"
+	$(BIN)/jaxtyre fit --measured data/synthetic_cleat_10kmh.csv --model rrt10 --tyre frey_ps2 \
+	    --rig fixed-axle --road cleat --speed 10 --load 5778 \
+	    --population 256 --generations 40 --refine-steps 100 --seed 0 --out out/demo
+	@echo "wrote out/demo/fitted.toml, history.csv, summary.json, fit.png"
 
 test: install
 	$(BIN)/python -m pytest
 
 bench: install
-	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/solver_choice.py --pops 64 256 --repeats 3
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

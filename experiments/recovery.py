@@ -51,6 +51,7 @@ def main():
     ap.add_argument("--population", type=int, default=256)
     ap.add_argument("--generations", type=int, default=40)
     ap.add_argument("--refine-steps", type=int, default=100)
+    ap.add_argument("--loss", default="both")
     ap.add_argument("--out", default="out/recovery")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -59,15 +60,16 @@ def main():
         truth, meas, clean, factors = make_draw(k, a.out)
         t0 = time.perf_counter()
         r = run_fit(FitOptions(measured=(meas,), scenario=Scenario(), population=a.population,
-                               generations=a.generations, refine_steps=a.refine_steps, seed=k, progress=False))
+                               generations=a.generations, refine_steps=a.refine_steps, seed=k, loss=a.loss,
+                               progress=False))
         wall = time.perf_counter() - t0
         # the noise floor: the truth's exact loss on the same noisy data
-        opts = FitOptions(measured=(meas,), scenario=Scenario())
+        opts = FitOptions(measured=(meas,), scenario=Scenario(), loss=a.loss)
         tests = build_tests(opts)
         base = tests[0].built.params
         space = Space.make(base, COUPLING_NAMES)
         p_true = base.replace(**{n: float(getattr(base, n)) * f for n, f in factors.items()})
-        floor = float(jax.jit(make_objective(tests, space, base))(space.from_params(p_true)))
+        floor = float(jax.jit(make_objective(tests, space, base, a.loss))(space.from_params(p_true)))
         tr = r["tests"][0]["trace"]
         fitted = r["summary"]["fitted"]
         ratio = {n: fitted[n] / float(getattr(p_true, n)) for n in COUPLING_NAMES}
