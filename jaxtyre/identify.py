@@ -264,7 +264,7 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
         start = len(history)
     wall0 = time.perf_counter() - (history[-1][4] if history else 0.0)
     bar = tqdm(range(start, generations), initial=start, total=generations, desc="search",
-               disable=not progress, leave=False)
+               disable=None if progress else True, leave=False)
     for g in bar:
         k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g))
         u, state = es.ask(k_ask, state, params)
@@ -331,7 +331,7 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         return jnp.clip(u + upd, 0.0, 1.0), state
 
     history = []
-    for k in tqdm(range(steps), desc="refine", disable=not progress, leave=False):
+    for k in tqdm(range(steps), desc="refine", disable=None if progress else True, leave=False):
         val, grad = vg(u)
         history.append([k, float(jnp.min(val))])
         u, state = update(u, state, grad)
