@@ -143,3 +143,52 @@ def write_fit_png(path: str, tests: list, history: list, refine_history: list) -
     a.set_ylabel("smooth loss (best start)")
     fig.tight_layout()
     save(fig, path)
+
+
+def write_rumble_png(path: str, depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -> None:
+    """Peak and rms acceleration (m/s²) against speed (km/h): one column of panels per depth (mm).
+
+    `depths_mm`, `speeds_kmh`, `peak`, `rms`: one entry per case. `bands`: a sequence of
+    `(label, peak_low, peak_high, rms_low, rms_high)` (per case), drawn shaded, the first one lightest.
+    """
+    depths_mm, speeds_kmh = np.asarray(depths_mm, float), np.asarray(speeds_kmh, float)
+    ds = sorted(set(depths_mm))
+    fig, ax = plt.subplots(2, len(ds), figsize=(2.6 * len(ds) + 1.0, 6.2), sharex=True, sharey="row",
+                           squeeze=False)
+    alphas = np.linspace(0.15, 0.35, max(len(bands), 1))
+    for j, d in enumerate(ds):
+        k = np.flatnonzero(depths_mm == d)
+        k = k[np.argsort(speeds_kmh[k])]
+        for r, (val, label) in enumerate(((peak, "peak |a_z| [m/s²]"), (rms, "rms a_z [m/s²]"))):
+            a = ax[r, j]
+            for b, band in enumerate(bands):
+                lo, hi = np.asarray(band[1 + 2 * r], float), np.asarray(band[2 + 2 * r], float)
+                a.fill_between(speeds_kmh[k], lo[k], hi[k], color="C0", alpha=alphas[b], lw=0,
+                               label=band[0] if (j == 0 and r == 0) else None)
+            a.plot(speeds_kmh[k], np.asarray(val, float)[k], "o-", color="C3", ms=3.5,
+                   label="prediction (nominal)" if (j == 0 and r == 0) else None)
+            a.grid(lw=0.3)
+            if j == 0:
+                a.set_ylabel(label)
+        ax[0, j].set_title(f"{d:g} mm grooves", fontsize=9)
+        ax[1, j].set_xlabel("speed [km/h]")
+    ax[0, 0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save(fig, path)
+
+def write_rumble_traces_png(path: str, t, traces: dict, title: str = "") -> None:
+    """Acceleration traces; `traces` = {label: (a_z array, (t_start, t_end) window)}: one panel each."""
+    n = len(traces)
+    fig, ax = plt.subplots(n, 1, figsize=(9, 2.1 * n + 0.6), squeeze=False)
+    t = np.asarray(t)
+    for a, (label, (az, win)) in zip(ax[:, 0], traces.items()):
+        a.plot(t, np.asarray(az), lw=0.6)
+        a.axvspan(win[0], win[1], color="0.85", zorder=0)
+        a.set_xlim(0.0, win[1] + 0.05)
+        a.set_ylabel("a_z [m/s²]")
+        a.set_title(label, fontsize=9)
+    ax[-1, 0].set_xlabel("t [s] (grey: evaluation window)")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save(fig, path)

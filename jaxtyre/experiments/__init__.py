@@ -9,9 +9,11 @@ A new experiment adds a module here and one line in `EXPERIMENTS`.
 from __future__ import annotations
 
 from . import paper_reduction
+from . import rumble_strips
 
 EXPERIMENTS = {
     "paper-reduction": paper_reduction.run,
+    "rumble-strips": rumble_strips.run,
 }
 
 __all__ = ["EXPERIMENTS"]
