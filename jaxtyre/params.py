@@ -137,10 +137,3 @@ def check_value(name: str, value) -> float:
     if name == "mu" and v > 5:
         raise ValueError(f"parameter mu = {v:g} must be <= 5 (friction coefficient)")
     return v
-
-
-def stack(params_list):
-    """Stack a list of parameter objects into one with a leading batch axis."""
-    import jax
-
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *params_list)

@@ -33,7 +33,6 @@ ROAD_OPTIONS = {
     "bump": ("height", "length"),
     "rumble": ("depth", "width", "period", "count"),
 }
-RIGID_RING_MODELS = tuple(MODELS)
 
 #: Largest |lambda| dt a fixed Tsit5 step may take for the fastest eigenvalue lambda of the
 #: linearised tyre. Tsit5's stability region reaches about 3.5 on the negative real axis and
