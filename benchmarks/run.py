@@ -23,6 +23,9 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
 - **accuracy** (`peak_force_rel_err`): max over (max Fz, min Fx, max Fx) of the relative
   difference between member 0 of the measured jaxtyre batch and adaptive Tsit5 at
   rtol 1e-10 (`solver_choice.REF_SOLVER`, integrated from t = 0); the same for scipy.
+- **same path, elsewhere**: the headline re-measured in `--spread-runs` fresh processes
+  (population <= 1024; one XLA CPU device is not a steady figure, see the README), and with
+  one XLA device per core in a subprocess (`all_cores`; `--skip-all-cores`).
 - **fit** (`fit_wall_s`, `fit_peak_rss_mb`): draw 1 of `experiments/recovery.py`
   (population 256 x 40 generations + 100 refinement steps, `jaxtyre.fit.run_fit`) in a
   fresh subprocess, so compilation is included; peak RSS (VmHWM of the worker).
@@ -35,7 +38,7 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
 
 Writes benchmarks/results/bench-<UTC stamp>.json and prints a table.
 
-    .venv/bin/python benchmarks/run.py                     # make bench (~5 min on 2 cores)
+    .venv/bin/python benchmarks/run.py                     # make bench (~4 min on 2 idle cores)
     .venv/bin/python benchmarks/run.py --skip-fit --skip-profile --population 256   # quick
     .venv/bin/python benchmarks/run.py --scaling --skip-fit --skip-profile --skip-cli
 """
@@ -62,6 +65,7 @@ sys.path.insert(0, ROOT)
 SCIPY_METHODS = ("RK45", "LSODA", "BDF")
 SCIPY_RTOL, SCIPY_ATOL = 1e-6, 1e-9  # atol = 1e-3 rtol, as solver_choice.ATOL_OVER_RTOL
 SCALING_POPS = (64, 256, 1024, 2048, 4096, 8192)
+SPREAD_POPULATION = 1024
 TARGETS = {"ratio_vs_scipy": 1000.0, "peak_force_rel_err": 0.005, "fit_wall_s": 60.0,
            "cli_cold_compile_s": 20.0, "cli_warm_first_sim_s": 5.0}
 
@@ -619,6 +623,8 @@ def main():
     ap.add_argument("--fit-generations", type=int, default=40)
     ap.add_argument("--fit-refine-steps", type=int, default=100)
     ap.add_argument("--skip-cli", action="store_true")
+    ap.add_argument("--spread-runs", type=int, default=3,
+                    help="fresh processes re-measuring the headline path at population <= 1024 (0: skip)")
     ap.add_argument("--skip-profile", action="store_true")
     ap.add_argument("--profile-population", type=int, default=256)
     ap.add_argument("--scaling", action="store_true", help="throughput vs population (1 and 2 CPU devices)")
@@ -710,6 +716,18 @@ def main():
           f"dispatch floor {sp.dispatch_floor_us:.0f} us; jit per parameter set "
           f"{np.median(sp.compile_s):.2f} s, not timed)", flush=True)
 
+    # ---- the same 1-device path in fresh processes: how much it varies from process to process ----
+    spread = None
+    if a.spread_runs > 0:
+        n_sp = min(a.population, SPREAD_POPULATION)
+        extra = ["--pops", str(n_sp), "--repeats", "1"] + (["--cpu-devices", str(a.cpu_devices)] if a.cpu_devices else [])
+        rows = [run_worker("scaling", extra)["rows"][0] for _ in range(a.spread_runs)]
+        v = [r["sims_per_s"] for r in rows]
+        spread = {"population": n_sp, "sims_per_s": v, "min": min(v), "median": float(np.median(v)), "max": max(v),
+                  "own_cores": [r["cpu"].get("own_cores") for r in rows]}
+        print(f"jaxtyre, same path in {a.spread_runs} fresh processes (population {n_sp}): "
+              f"{', '.join(f'{x:.0f}' for x in v)} sims/s", flush=True)
+
     # ---- one XLA device per core (what --cpu-devices gives fit), side by side -----------------
     allc = None
     n_cores = len(os.sched_getaffinity(0))
@@ -789,6 +807,7 @@ def main():
         "rrt10_population_rtf": jx["sims_per_s"] * scn.duration,  # simulated s per wall s, whole population
         "compile_s": jx["compile_s"],
         "devices": jx["devices"],
+        "process_spread": spread,  # the headline path re-measured in fresh processes
         "all_cores": allc,  # the same population with one XLA CPU device per core (subprocess)
         "population": a.population,
         "cpu_count": meta["machine"]["cpu_count"],
@@ -834,6 +853,8 @@ def main():
         ("jax_sims_per_s", g(jx["sims_per_s"], "{:.1f}"), f"population {a.population}, {jx['devices']} device(s)"),
         ("scipy_sims_per_s", g(scipy_sps, "{:.3f}"), f"solve_ivp {best}, rtol {SCIPY_RTOL:g}, median of {len(runs)}"),
         ("ratio_vs_scipy", g(ratio, "{:.0f}"), f"target >= {TARGETS['ratio_vs_scipy']:g}"),
+        ("same path, fresh processes", "-" if spread is None else ", ".join(f"{x:.0f}" for x in spread["sims_per_s"]),
+         "" if spread is None else f"sims/s at population {spread['population']}"),
         ("all cores: jax_sims_per_s", g(allc and allc["sims_per_s"], "{:.1f}"),
          f"{allc['devices']} XLA devices; ratio {allc['ratio_vs_scipy']:.0f}x, "
          f"{allc['ratio_vs_scipy_one_process_per_core']:.0f}x vs one scipy process per core" if allc else ""),
