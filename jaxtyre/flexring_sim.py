@@ -1,0 +1,185 @@
+r"""Time integration of the flexible ring on the fixed-axle and quarter-car rigs.
+
+The flexible ring is not integrated with diffrax: its friction is an implicit update
+once per step (seed 002 Eq. 2), which a Runge-Kutta stage structure would evaluate at
+stage times that are not steps. The scheme is velocity Verlet (kick-drift-kick, one
+force evaluation per step, second order and symplectic for the conservative forces),
+the dampers evaluated with the half-step velocity, and the block tips updated
+implicitly after each drift:
+
+$$\dot q_{n+\frac12} = \dot q_n + \tfrac{\Delta t}{2} a_n,\quad
+q_{n+1} = q_n + \Delta t\,\dot q_{n+\frac12},\quad
+a_{n+1} = M^{-1} Q(q_{n+1}, \dot q_{n+\frac12}, x^\mathrm{tip}_n),\quad
+\dot q_{n+1} = \dot q_{n+\frac12} + \tfrac{\Delta t}{2} a_{n+1}.$$
+
+Prescribed coordinates (the rim's $x$, and its $z$ on the fixed axle) keep their velocity.
+The loop is two nested `jax.lax.scan`s (steps within an output sample, samples), compiled
+once per shape.
+
+The rigs match `jaxtyre.rigs`: the rim moves forward at a constant speed; on the fixed
+axle its height is held where the static load is carried on the flat lead-in, and it
+spins freely; on the quarter car the rim (the unsprung mass less the belt) and the body
+move vertically on the suspension $F_s = m_s g + k_s(\Delta z_r - \Delta z_s) + c_s(\dot z_r - \dot z_s)$.
+The start is the static shape at the rolling speed's spin ($\Omega = V/R$), its nodes
+moving along the stationary deformed contour, $\dot X_i = V e_x - \Omega\,(X_{i+1} - X_{i-1})/(2\Delta\varphi)$.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .models.flexring import (
+    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, ContactRoad, gravity_mask, masses, n_coords,
+    nodes, potential, strains, tyre_forces,
+)
+from .models.flexring_params import FlexRingParams
+from .simulate import MAX_FORCE, Trace, sample_times
+
+STEP_SAFETY = 1.0  # omega_max dt (Verlet is stable below 2; contact stiffening and dampers take the rest)
+
+
+class RigSpec(NamedTuple):
+    """What the integrator needs to know of the rig (all floats, SI)."""
+
+    quarter_car: bool
+    speed: float  # m/s
+    m_rim: float  # kg (quarter car: unsprung mass less the belt)
+    m_body: float  # kg (quarter car)
+    k_susp: float
+    c_susp: float
+
+
+class FlexState(NamedTuple):
+    q: jnp.ndarray
+    qd: jnp.ndarray
+    a: jnp.ndarray
+    x_tip: jnp.ndarray
+    Q: jnp.ndarray  # the tyre's generalised forces at q
+    f_road: jnp.ndarray  # N, sum of the block normal forces at q
+    work: jnp.ndarray  # J, work done on the tyre by the prescribed axle motion
+
+
+def free_mask(p: FlexRingParams, rig: RigSpec):
+    m = jnp.ones(n_coords(p)).at[RIM_X].set(0.0)
+    if not rig.quarter_car:
+        m = m.at[RIM_Z].set(0.0).at[BODY_Z].set(0.0)
+    return m
+
+
+def external_forces(p: FlexRingParams, rig: RigSpec, q, qd, q0):
+    """Gravity and the suspension on the rim and body (N), by coordinate."""
+    m = masses(p, rig.m_rim, rig.m_body)
+    f = -G * m * gravity_mask(p)
+    if rig.quarter_car:
+        rel = (q[RIM_Z] - q0[RIM_Z]) - (q[BODY_Z] - q0[BODY_Z])
+        fs = rig.m_body * G + rig.k_susp * rel + rig.c_susp * (qd[RIM_Z] - qd[BODY_Z])
+        f = f.at[RIM_Z].add(-fs).at[BODY_Z].add(fs)
+    return f
+
+
+def rolling_start(p: FlexRingParams, q_static, speed: float, spin: float):
+    """Velocities of the steady rolling start from the static shape (see the module docstring)."""
+    X = nodes(p, q_static)
+    dX = -spin * (jnp.roll(X, -1, axis=0) - jnp.roll(X, 1, axis=0)) / (2.0 * p.dphi)
+    dX = dX.at[:, 0].add(speed)
+    qd = jnp.zeros(n_coords(p)).at[: 2 * p.n_seg].set(dX.reshape(-1))
+    return qd.at[RIM_X].set(speed).at[RIM_THETA].set(spin)
+
+
+class FlexOutput(NamedTuple):
+    Fx: jnp.ndarray  # N, tyre on rim, + forward
+    Fz: jnp.ndarray  # N, tyre on rim, + up
+    Fz_road: jnp.ndarray  # N, sum of the block normal forces
+    z_rim: jnp.ndarray
+    az_rim: jnp.ndarray
+    z_body: jnp.ndarray
+    az_body: jnp.ndarray
+    x_rim: jnp.ndarray
+    energy: jnp.ndarray  # J, mechanical energy less the axle's work (constant when undamped, frictionless)
+
+
+def energy(p: FlexRingParams, rig: RigSpec, road, q, qd, q0):
+    """Kinetic + potential (springs, pressure, contact, gravity, suspension spring) energy (J)."""
+    m = masses(p, rig.m_rim, rig.m_body)
+    e = 0.5 * jnp.sum(m * qd * qd * free_mask(p, rig)) + potential(p, road, q)
+    e += G * jnp.sum(m * q * gravity_mask(p) * free_mask(p, rig))
+    if rig.quarter_car:
+        rel = (q[RIM_Z] - q0[RIM_Z]) - (q[BODY_Z] - q0[BODY_Z])
+        e += rig.m_body * G * rel + 0.5 * rig.k_susp * rel**2
+    return e
+
+
+def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample_rate: float, dt: float,
+                        return_states: bool = False):
+    """`run(p, road, q0, qd0) -> (outputs per sample, [states])`, jit-able.
+
+    `dt` must divide the output interval (it is rounded down to do so).
+    """
+    ts = np.asarray(sample_times(duration, sample_rate))
+    interval = float(ts[1] - ts[0])
+    k = max(1, int(math.ceil(interval / dt - 1e-9)))
+    h = interval / k
+    n = n_coords(p)
+
+    def run(p, road, q0, qd0):
+        M = masses(p, rig.m_rim, rig.m_body)
+        free = free_mask(p, rig)
+
+        def accel(q, qd, x_tip):
+            f = tyre_forces(p, road, q, qd, x_tip, h)
+            total = f.Q + external_forces(p, rig, q, qd, q0)
+            return free * total / M, f
+
+        x_tip0 = strains(p, road, q0).x_tip
+        a0, f0 = accel(q0, qd0, x_tip0)
+
+        def step(s: FlexState, _):
+            qd_h = s.qd + 0.5 * h * s.a
+            q1 = s.q + h * qd_h
+            a1, f = accel(q1, qd_h, s.x_tip)
+            qd1 = qd_h + 0.5 * h * a1
+            # axle power: the prescribed coordinates' constraint forces are -Q there
+            # the axle's work on the tyre: the prescribed coordinates move against -Q (trapezoid rule)
+            work = s.work - 0.5 * h * jnp.sum((1.0 - free) * qd_h * (s.Q + f.Q))
+            return FlexState(q1, qd1, a1, f.x_tip, f.Q, jnp.sum(f.f_n), work), None
+
+        def sample(s: FlexState, _):
+            s, _ = jax.lax.scan(step, s, None, length=k)
+            out = FlexOutput(
+                Fx=s.Q[RIM_X], Fz=s.Q[RIM_Z], Fz_road=s.f_road,
+                z_rim=s.q[RIM_Z], az_rim=s.a[RIM_Z], z_body=s.q[BODY_Z], az_body=s.a[BODY_Z],
+                x_rim=s.q[RIM_X], energy=energy(p, rig, road, s.q, s.qd, q0) - s.work,
+            )
+            return s, (out, s.q) if return_states else (out, None)
+
+        s0 = FlexState(q0, qd0, a0, f0.x_tip, f0.Q, jnp.sum(f0.f_n), jnp.zeros(()))
+        out0 = FlexOutput(f0.Q[RIM_X], f0.Q[RIM_Z], jnp.sum(f0.f_n), q0[RIM_Z], a0[RIM_Z], q0[BODY_Z], a0[BODY_Z],
+                          q0[RIM_X], energy(p, rig, road, q0, qd0, q0))
+        _, (outs, qs) = jax.lax.scan(sample, s0, None, length=len(ts) - 1)
+        outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([jnp.atleast_1d(a), b]), out0, outs)
+        if return_states:
+            qs = jnp.concatenate([q0[None], qs])
+        return outs, qs
+
+    run.steps_per_sample = k
+    run.dt = h
+    run.n_coords = n
+    return run
+
+
+def to_trace(outs: FlexOutput, ts, q0) -> Trace:
+    ok = jnp.all(jnp.isfinite(outs.Fx)) & jnp.all(jnp.abs(outs.Fx) < MAX_FORCE) & jnp.all(jnp.abs(outs.Fz) < MAX_FORCE)
+    return Trace(jnp.asarray(ts), outs.x_rim - outs.x_rim[0], outs.Fx, outs.Fz, outs.Fz_road,
+                 outs.z_rim - q0[RIM_Z], outs.az_rim, outs.z_body - q0[BODY_Z], outs.az_body, ok)
+
+
+def stable_step(omega_max: float, sample_rate: float) -> float:
+    """Longest step (s) with omega_max dt <= STEP_SAFETY that divides the output interval."""
+    interval = 1.0 / sample_rate
+    k = max(1, math.ceil(interval / (STEP_SAFETY / omega_max)))
+    return interval / k

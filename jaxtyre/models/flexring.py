@@ -1,0 +1,362 @@
+r"""Flexible ring tyre (FTire-like, in-plane): belt nodes, tread blocks, implicit friction.
+
+## Coordinates
+
+Generalised coordinates $q = (X_1 \dots X_N, x_r, z_r, \theta, z_s)$: the belt nodes'
+positions $X_i = (x_i, z_i)$ (m, ISO 8855 $x$ forward, $z$ up, absolute), the rim centre
+$C = (x_r, z_r)$, the rim rotation $\theta$ (rad, + when rolling forward) and the sprung
+mass height $z_s$ (quarter car only). Node $i$ is attached to the rim at the material angle
+$\alpha_i = \varphi_i - \theta$, $\varphi_i = i\,\Delta\varphi$ counterclockwise from $+x$
+in the $x$-$z$ plane, unit vectors $e_r = (\cos\alpha, \sin\alpha)$, $e_t = (-\sin\alpha, \cos\alpha)$.
+
+## Strains $g(q)$ and forces
+
+| strain | definition | force law |
+|---|---|---|
+| radial $u_i$ | $(X_i - C)\cdot e_r - R$ | $f_r(u) + c_r \dot u$ (`sidewall_radial_force`) |
+| tangential $v_i$ | $(X_i - C)\cdot e_t$ | $k_t v + c_t \dot v$ |
+| segment length $l_i$ | $\lvert X_{i+1} - X_i\rvert$ | $T_0 + k_\mathrm{ext}(l - l_0) + c_\mathrm{ext}\dot l$ |
+| turning angle $\psi_i$ | angle from segment $i-1$ to $i$ | $k_b(\psi - \Delta\varphi) + c_b\dot\psi$ |
+| enclosed area $A$ | $\tfrac12\sum_i X_i \times X_{i+1}$ | $-q$ (pressure: energy $-qA$, $q = \tfrac12 p w$) |
+| block penetration $\delta_b$ | $z_\mathrm{road}(x_b) - z_b$ of the block tip | $f_n = \max(c\,\delta(1 + \delta/h) + d\,\dot\delta, 0)$ if $\delta > 0$ |
+| block tip position $x_b$ | tip of the unsheared block | $-F_t$ (friction, below) |
+
+Every force is a generalised force $Q = -J^\top\sigma$ with $J = \partial g/\partial q$ and
+$\sigma$ the force laws of the table: one `jax.vjp` of $g$, the rates $\dot g = J\dot q$
+from one `jax.jvp`. The conservative part derives from the potential
+$U = \sum \tfrac12 k_r u^2 + \tfrac12 k_t v^2 + T_0 (l - l_0) + \tfrac12 k_\mathrm{ext}(l - l_0)^2
++ \tfrac12 k_b (\psi - \Delta\varphi)^2 - qA + \sum_b \phi(\delta_b^+) + g \sum m z$,
+so the undamped frictionless ring conserves energy up to the integrator's error
+(`energy`). Centrifugal stiffening is not a separate term: the nodes move in the inertial
+frame, so a spinning belt is stretched by its own inertia.
+
+Block $j$ of segment $i$ sits at $P = X_i + \lambda_j (X_{i+1} - X_i)$,
+$\lambda_j = (j + \tfrac12)/n_b$, its tip at $P + h\,n_i$ ($n_i$ the segment's outward
+normal); it touches the actual road (no enveloping filter), which `contact_road` averages
+over the block's footprint length.
+
+## Friction (seed 002 Eqs. 1-2)
+
+The massless block tip at road position $x$ is joined to the unsheared tip $x_B$ by the
+tangential spring $c$ and damper $d$. Implicit in time (step $\Delta t$, $v = (x - x_{old})/\Delta t$):
+$\operatorname{sign}(v) F_f(v) + (d + c\Delta t)\,v = r = d\,v_B + c\,x_B - c\,x_{old}$, with
+$F_f = \mu(p, v)\,f_n$; stick ($v = 0$) when $|r| \le F_f(0)$, else the sliding speed is the
+root of $g(v) = r$ (bracketed Newton). The force on the belt is $F_t = c(x - x_B) + d(v - v_B)$
+along $x$ (the road's mean tangent; obstacles are low against the radius).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from ..road.grid import interp_uniform
+from .flexring_params import MU_P_MAX, MU_P_MIN, MU_P_SLOPE, MU_V_DROP, MU_V_REF, FlexRingParams
+
+G = 9.81  # m/s^2
+WINDOW_FRACTION = 1.0 / 3.0  # of the belt, about its bottom, whose blocks may touch the road
+SIDEWALL_BLEND = 1e-3  # m, width of the sidewall's change from push to pull stiffness
+
+
+class ContactRoad(NamedTuple):
+    """Road heights for the blocks on a uniform grid (m): the profile averaged over a footprint."""
+
+    x0: float
+    dx: float
+    z: jnp.ndarray
+
+    def __call__(self, x):
+        return interp_uniform(self.z, self.x0, self.dx, x)
+
+
+def n_coords(p: FlexRingParams) -> int:
+    return 2 * p.n_seg + 4
+
+
+RIM_X, RIM_Z, RIM_THETA, BODY_Z = range(-4, 0)  # indices from the end of q
+
+
+def nodes(p: FlexRingParams, q):
+    return q[: 2 * p.n_seg].reshape(p.n_seg, 2)
+
+
+def ref_angles(p: FlexRingParams):
+    return jnp.arange(p.n_seg) * p.dphi
+
+
+def circle(p: FlexRingParams, centre, theta=0.0, radius=None):
+    """Node positions (N, 2) on a circle of `radius` (default the belt's) about `centre`."""
+    r = p.r_belt if radius is None else radius
+    a = ref_angles(p) - theta
+    return jnp.stack([centre[0] + r * jnp.cos(a), centre[1] + r * jnp.sin(a)], axis=1)
+
+
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def window(p: FlexRingParams, theta):
+    """Indices of the `window_segments(p)` segments centred on the bottom of the belt.
+
+    Only these segments' blocks are checked for contact: the bottom node sits at the
+    material angle $\varphi = \theta - \pi/2$; the window spans $\pm 60$ degrees about it.
+    """
+    w = window_segments(p)
+    centre = jnp.round((jax.lax.stop_gradient(theta) - 0.5 * jnp.pi) / p.dphi).astype(jnp.int32)
+    return jnp.mod(centre - w // 2 + jnp.arange(w), p.n_seg)
+
+
+def window_segments(p: FlexRingParams) -> int:
+    return min(p.n_seg, int(math.ceil(p.n_seg * WINDOW_FRACTION)) + 1)
+
+
+def block_tips(p: FlexRingParams, X, idx=None):
+    """Tips of the unsheared tread blocks of segments `idx` (default all), shape (S, n_b, 2)."""
+    idx = jnp.arange(p.n_seg) if idx is None else idx
+    a = X[idx]
+    s = X[jnp.mod(idx + 1, p.n_seg)] - a
+    length = jnp.sqrt(jnp.sum(s * s, axis=1, keepdims=True))
+    n = jnp.stack([s[:, 1], -s[:, 0]], axis=1) / length
+    lam = (jnp.arange(p.n_blocks) + 0.5) / p.n_blocks
+    base = a[:, None, :] + lam[None, :, None] * s[:, None, :]
+    return base + p.h_tread * n[:, None, :]
+
+
+class Strains(NamedTuple):
+    u: jnp.ndarray  # (N,) m
+    v: jnp.ndarray  # (N,) m
+    l: jnp.ndarray  # (N,) m
+    psi: jnp.ndarray  # (N,) rad
+    area: jnp.ndarray  # () m^2
+    delta: jnp.ndarray  # (N, n_b) m
+    x_tip: jnp.ndarray  # (N, n_b) m
+
+
+def strains(p: FlexRingParams, road: ContactRoad, q, idx=None) -> Strains:
+    """The strains $g(q)$ of the module docstring; blocks of the segments `idx` (default all)."""
+    X = nodes(p, q)
+    c = jnp.stack([q[RIM_X], q[RIM_Z]])
+    a = ref_angles(p) - q[RIM_THETA]
+    cos, sin = jnp.cos(a), jnp.sin(a)
+    d = X - c
+    u = d[:, 0] * cos + d[:, 1] * sin - p.r_belt
+    v = -d[:, 0] * sin + d[:, 1] * cos
+    s = jnp.roll(X, -1, axis=0) - X
+    l = jnp.sqrt(jnp.sum(s * s, axis=1))
+    s_prev = jnp.roll(s, 1, axis=0)
+    psi = jnp.arctan2(_cross(s_prev, s), jnp.sum(s_prev * s, axis=1))
+    area = 0.5 * jnp.sum(_cross(X, jnp.roll(X, -1, axis=0)))
+    tips = block_tips(p, X, idx)
+    delta = road(tips[..., 0]) - tips[..., 1]
+    return Strains(u, v, l, psi, area, delta, tips[..., 0])
+
+
+def sidewall_radial_force(p: FlexRingParams, u):
+    r"""Radial sidewall force (N): stiffness $k_r(1 + a)$ in extension, $k_r(1 - a)$ in compression.
+
+    $f(u) = k_r\,[u + a(\sqrt{u^2 + s^2} - s)]$, $s$ = `SIDEWALL_BLEND`: tangent $k_r$ at
+    $u = 0$ (the linearised ring's foundation), an inflated sidewall's stiffer pull and softer push.
+    """
+    s = SIDEWALL_BLEND
+    return p.k_r * (u + p.kr_asym * (jnp.sqrt(u * u + s * s) - s))
+
+
+def sidewall_radial_energy(p: FlexRingParams, u):
+    s = SIDEWALL_BLEND
+    r = jnp.sqrt(u * u + s * s)
+    return p.k_r * (0.5 * u * u + p.kr_asym * (0.5 * u * r + 0.5 * s * s * jnp.arcsinh(u / s) - s * u))
+
+
+def block_normal_force(p: FlexRingParams, delta, delta_dot):
+    """Radial block force (N, >= 0): progressive spring and damper, only in contact."""
+    el = p.k_block * delta * (1.0 + delta / p.h_tread)
+    return jnp.where(delta > 0.0, jnp.maximum(el + p.c_block * delta_dot, 0.0), 0.0)
+
+
+def block_energy(p: FlexRingParams, delta):
+    d = jnp.maximum(delta, 0.0)
+    return p.k_block * (0.5 * d**2 + d**3 / (3.0 * p.h_tread))
+
+
+def friction_coefficient(p: FlexRingParams, pressure, speed):
+    """mu(p, v): falls linearly with the block pressure (clipped) and with the sliding speed."""
+    fp = jnp.clip(1.0 - MU_P_SLOPE * (pressure / p.p_ref - 1.0), MU_P_MIN, MU_P_MAX)
+    return p.mu0 * fp * (1.0 - MU_V_DROP * speed / (speed + MU_V_REF))
+
+
+def friction(p: FlexRingParams, f_n, x_b, v_b, x_old, dt):
+    """Implicit tread friction (seed 002 Eq. 2) for every block.
+
+    Returns the new tip positions and the tangential forces on the belt (N, + forward).
+    Sliding: with $\mu = \mu_p (1 - b\,u/(u + v_c))$ the equation $\mu f_n + D u = |r|$
+    ($D = d + c\,\Delta t$, $u = |v|$) is a quadratic in $u$ with one positive root.
+    Blocks out of contact have their tip at `x_b` and no force.
+    """
+    c, d = p.kt_block, p.ct_block
+    dd = d + c * dt
+    r = d * v_b + c * x_b - c * x_old
+    ar = jnp.abs(r)
+    f_static = friction_coefficient(p, f_n / p.block_area, 0.0) * f_n
+    # D u^2 + B u + C0 = 0, C0 < 0 when sliding
+    b_ = dd * MU_V_REF + f_static * (1.0 - MU_V_DROP) - ar
+    c0 = jnp.minimum(MU_V_REF * (f_static - ar), 0.0)
+    disc = jnp.sqrt(b_ * b_ - 4.0 * dd * c0)
+    u = jnp.where(b_ > 0.0, -2.0 * c0 / jnp.where(b_ + disc > 0, b_ + disc, 1.0), (disc - b_) / (2.0 * dd))
+    stick = ar <= f_static
+    vel = jnp.where(stick, 0.0, jnp.sign(r) * u)
+    x_new = x_old + vel * dt
+    f_t = c * (x_new - x_b) + d * (vel - v_b)
+    touching = f_n > 0.0
+    return jnp.where(touching, x_new, x_b), jnp.where(touching, f_t, 0.0)
+
+
+class Forces(NamedTuple):
+    Q: jnp.ndarray  # generalised forces of the tyre on every coordinate (N, N m)
+    x_tip: jnp.ndarray  # (N, n_b) new block tip positions (m)
+    f_n: jnp.ndarray  # (S, n_b) normal forces of the window's blocks (N)
+    f_t: jnp.ndarray  # (S, n_b) their tangential forces (N)
+
+
+def tyre_forces_autodiff(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
+    """`tyre_forces` by automatic differentiation of `strains` (the reference for the hand-written one).
+
+    `x_tip_old`: block tip positions of every block, shape (N, n_b); only the window's
+    blocks (`window`) are updated, the others keep their value (they touch nothing).
+    """
+    idx = window(p, q[RIM_THETA])
+    fun = lambda y: strains(p, road, y, idx)  # noqa: E731
+    g, lin = jax.linearize(fun, q)
+    gdot = lin(qdot)
+    f_n = block_normal_force(p, g.delta, gdot.delta)
+    x_tip, f_t = friction(p, f_n, g.x_tip, gdot.x_tip, x_tip_old[idx], dt)
+    sigma = Strains(
+        u=sidewall_radial_force(p, g.u) + p.c_r * gdot.u,
+        v=p.k_t * g.v + p.c_t * gdot.v,
+        l=p.tension0 + p.k_ext * (g.l - p.seg_length) + p.c_ext * gdot.l,
+        psi=p.k_bend * (g.psi - p.dphi) + p.c_bend * gdot.psi,
+        area=-p.q_press + 0.0 * g.area,
+        delta=f_n,
+        x_tip=-f_t,
+    )
+    (jt_sigma,) = jax.linear_transpose(lin, q)(sigma)
+    return Forces(-jt_sigma, x_tip_old.at[idx].set(x_tip), f_n, f_t)
+
+
+def _road_and_slope(road: ContactRoad, x):
+    n = road.z.shape[0]
+    sidx = (x - road.x0) / road.dx
+    i = jnp.clip(jnp.floor(sidx), 0, n - 2).astype(jnp.int32)
+    t = jnp.clip(sidx - i, 0.0, 1.0)
+    z0, z1 = road.z[i], road.z[i + 1]
+    inside = (sidx >= 0.0) & (sidx <= n - 1)
+    return (1.0 - t) * z0 + t * z1, jnp.where(inside, (z1 - z0) / road.dx, 0.0)
+
+
+def _perp(a):
+    """$R a = (a_z, -a_x)$: `a` turned by -90 degrees (the outward normal of a CCW segment)."""
+    return jnp.stack([a[..., 1], -a[..., 0]], axis=-1)
+
+
+def _dot(a, b):
+    return jnp.sum(a * b, axis=-1)
+
+
+def tyre_forces(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
+    """Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
+
+    $J^\top\sigma$ and $\dot g = J\dot q$ written out by hand (five times faster than
+    `jax.linearize` + `jax.linear_transpose` of `strains`, which `tyre_forces_autodiff` keeps
+    as the reference: the tests compare the two). `x_tip_old`: block tip positions of every
+    block, shape (N, n_b); only the window's blocks (`window`) are updated.
+    """
+    N = p.n_seg
+    X = nodes(p, q)
+    Xd = qdot[: 2 * N].reshape(N, 2)
+    c = jnp.stack([q[RIM_X], q[RIM_Z]])
+    cd = jnp.stack([qdot[RIM_X], qdot[RIM_Z]])
+    th, thd = q[RIM_THETA], qdot[RIM_THETA]
+    # sidewalls
+    a = ref_angles(p) - th
+    er = jnp.stack([jnp.cos(a), jnp.sin(a)], axis=1)
+    et = jnp.stack([-er[:, 1], er[:, 0]], axis=1)
+    d, dd = X - c, Xd - cd
+    u = _dot(d, er) - p.r_belt
+    v = _dot(d, et)
+    ud = _dot(dd, er) - thd * v
+    vd = _dot(dd, et) + thd * (u + p.r_belt)
+    su = sidewall_radial_force(p, u) + p.c_r * ud
+    sv = p.k_t * v + p.c_t * vd
+    f_side = su[:, None] * er + sv[:, None] * et  # J^T sigma on X
+    ct_X = f_side
+    ct_c = -jnp.sum(f_side, axis=0)
+    ct_th = jnp.sum(-su * v + sv * (u + p.r_belt))
+    # segments: extension and bending
+    Xn, Xdn = jnp.roll(X, -1, axis=0), jnp.roll(Xd, -1, axis=0)
+    sg, sgd = Xn - X, Xdn - Xd
+    l2 = _dot(sg, sg)
+    l = jnp.sqrt(l2)
+    sh = sg / l[:, None]
+    ld = _dot(sh, sgd)
+    sl = p.tension0 + p.k_ext * (l - p.seg_length) + p.c_ext * ld
+    pb = jnp.stack([-sg[:, 1], sg[:, 0]], axis=1) / l2[:, None]  # d(direction angle)/ds
+    sp = jnp.roll(sg, 1, axis=0)
+    psi = jnp.arctan2(sp[:, 0] * sg[:, 1] - sp[:, 1] * sg[:, 0], _dot(sp, sg))
+    bd = _dot(pb, sgd)
+    psid = bd - jnp.roll(bd, 1)
+    sb = p.k_bend * (psi - p.dphi) + p.c_bend * psid
+    ct_s = sl[:, None] * sh + (sb - jnp.roll(sb, -1))[:, None] * pb
+    # pressure: d(area)/dX_i = (z_{i+1} - z_{i-1}, x_{i-1} - x_{i+1}) / 2
+    Xp = jnp.roll(X, 1, axis=0)
+    ct_X = ct_X - p.q_press * 0.5 * jnp.stack([Xn[:, 1] - Xp[:, 1], Xp[:, 0] - Xn[:, 0]], axis=1)
+    # tread blocks of the window's segments
+    idx = window(p, th)
+    A, Ad = X[idx], Xd[idx]
+    S, Sd = sg[idx], sgd[idx]
+    Lw, Sh = l[idx], sh[idx]
+    nrm = _perp(S) / Lw[:, None]
+    nd = (_perp(Sd) - nrm * _dot(Sh, Sd)[:, None]) / Lw[:, None]
+    lam = ((jnp.arange(p.n_blocks) + 0.5) / p.n_blocks)[None, :, None]
+    tip = A[:, None, :] + lam * S[:, None, :] + p.h_tread * nrm[:, None, :]
+    tipd = Ad[:, None, :] + lam * Sd[:, None, :] + p.h_tread * nd[:, None, :]
+    zr, slope = _road_and_slope(road, tip[..., 0])
+    delta = zr - tip[..., 1]
+    deltad = slope * tipd[..., 0] - tipd[..., 1]
+    f_n = block_normal_force(p, delta, deltad)
+    x_tip, f_t = friction(p, f_n, tip[..., 0], tipd[..., 0], x_tip_old[idx], dt)
+    ct_tip = jnp.stack([f_n * slope - f_t, -f_n], axis=-1)  # sigma_delta (z', -1) + sigma_x (1, 0)
+    sum_tip = jnp.sum(ct_tip, axis=1)
+    y = p.h_tread * sum_tip
+    # (dn/ds)^T y = (R^T y - s_hat (n . y)) / l, R^T y = (-y_z, y_x)
+    dn_t = (jnp.stack([-y[:, 1], y[:, 0]], axis=1) - Sh * _dot(nrm, y)[:, None]) / Lw[:, None]
+    ct_s = ct_s.at[idx].add(jnp.sum(lam * ct_tip, axis=1) + dn_t)
+    ct_X = ct_X.at[idx].add(sum_tip)
+    # s_i = X_{i+1} - X_i
+    ct_X = ct_X + jnp.roll(ct_s, 1, axis=0) - ct_s
+    ct = jnp.concatenate([ct_X.reshape(-1), ct_c, jnp.stack([ct_th, jnp.zeros(())])])
+    return Forces(-ct, x_tip_old.at[idx].set(x_tip), f_n, f_t)
+
+
+def potential(p: FlexRingParams, road: ContactRoad, q):
+    """Potential energy (J) of the tyre's springs, pressure and contact (gravity excluded)."""
+    g = strains(p, road, q)
+    e = jnp.sum(sidewall_radial_energy(p, g.u) + 0.5 * p.k_t * g.v**2)
+    dl = g.l - p.seg_length
+    e += jnp.sum(p.tension0 * dl + 0.5 * p.k_ext * dl**2)
+    e += 0.5 * jnp.sum(p.k_bend * (g.psi - p.dphi) ** 2)
+    e += -p.q_press * g.area
+    return e + jnp.sum(block_energy(p, g.delta))
+
+
+def masses(p: FlexRingParams, m_rim, m_body):
+    """Diagonal mass matrix: nodes, rim (x, z), rim inertia, sprung mass."""
+    return jnp.concatenate([jnp.full(2 * p.n_seg, p.m_node), jnp.stack([m_rim, m_rim, p.i_rim, m_body])])
+
+
+def gravity_mask(p: FlexRingParams):
+    """1 on every vertical coordinate (node z, rim z, body z), else 0."""
+    m = jnp.zeros(n_coords(p)).at[1: 2 * p.n_seg: 2].set(1.0)
+    return m.at[RIM_Z].set(1.0).at[BODY_Z].set(1.0)

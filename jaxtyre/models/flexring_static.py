@@ -1,0 +1,96 @@
+r"""Static equilibrium of the flexible ring, its stable time step, and the bending calibration.
+
+`static_solve` finds the loaded shape on a flat road by Newton's method on
+$\nabla_X U = F_\mathrm{gravity} + F_\mathrm{centrifugal}$ together with the load condition
+$Q_{z_r} = $ load (the tyre's vertical force on the rim), the rim held at $\theta = 0$ and
+the tread frictionless. A spinning tyre ($\Omega$, rad/s) is solved in the co-rotating
+frame with the centrifugal body force $m\,\Omega^2 (X - C)$ (its Coriolis force does no
+work and is left out), which gives the start of a rolling simulation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .flexring import RIM_X, RIM_Z, G, circle, masses, n_coords, potential
+from .flexring_params import FlexRingParams
+
+MAX_NEWTON = 80
+
+
+def _pack(p: FlexRingParams, X, x_r, z_r):
+    q = jnp.zeros(n_coords(p))
+    q = q.at[: 2 * p.n_seg].set(X.reshape(-1))
+    return q.at[RIM_X].set(x_r).at[RIM_Z].set(z_r)
+
+
+@jax.jit
+def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin):
+    """Residual and Jacobian of the static equations in the unknowns y = (X flat, z_r)."""
+    n = 2 * p.n_seg
+
+    def residual(y):
+        q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
+        Q = -jax.grad(lambda qq: potential(p, road, qq))(q)
+        X = y[:n].reshape(p.n_seg, 2)
+        c = jnp.stack([x_r, y[n]])
+        f = Q[:n].reshape(p.n_seg, 2) + p.m_node * spin**2 * (X - c)
+        f = f.at[:, 1].add(-p.m_node * G)
+        return jnp.concatenate([f.reshape(-1), jnp.atleast_1d(Q[RIM_Z] - load)])
+
+    return residual(y), jax.jacfwd(residual)(y)
+
+
+def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: float = 0.0,
+                 z_road: float = 0.0, deflection_guess: float | None = None):
+    """Static shape under `load` (N): returns `(q, info)`; `q` has the rim at $\\theta = 0$.
+
+    Raises ValueError when Newton's method does not converge (residual above 1e-6 of the load).
+    """
+    n = 2 * p.n_seg
+    guess = load / 2e5 if deflection_guess is None else deflection_guess
+    z_r = z_road + p.r_free - guess
+    X = circle(p, jnp.array([x_r, z_r]))
+    y = jnp.concatenate([X.reshape(-1), jnp.array([z_r])])
+    tol = 1e-6 * max(load, 1.0)
+    res_norm = math.inf
+    for it in range(MAX_NEWTON):
+        r, J = _newton_parts(p, road, y, x_r, load, spin)
+        res_norm = float(jnp.max(jnp.abs(r)))
+        if res_norm < tol:
+            break
+        step = jnp.linalg.solve(J, -r)
+        # limit a step to 2 mm of node travel: the contact set changes between iterations
+        scale = jnp.minimum(1.0, 2e-3 / jnp.max(jnp.abs(step)))
+        y = y + scale * step
+    else:
+        raise ValueError(f"flexring static solve at load = {load:g} N did not converge "
+                         f"(residual {res_norm:.3g} N after {MAX_NEWTON} Newton steps)")
+    q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
+    return q, {"iterations": it, "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
+
+
+def contact_length(p: FlexRingParams, road, q) -> float:
+    """Length (m) along x of the blocks in contact (tip below the road)."""
+    from .flexring import strains
+
+    g = strains(p, road, q)
+    touching = np.asarray(g.delta) > 0
+    if not touching.any():
+        return 0.0
+    x = np.asarray(g.x_tip)[touching]
+    pitch = 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
+    return float(x.max() - x.min() + pitch)
+
+
+def fastest_rate(p: FlexRingParams, road, q, m_rim=1.0, m_body=1.0) -> float:
+    """Largest natural angular frequency (rad/s) of the nodes linearised at `q` (contact included)."""
+    n = 2 * p.n_seg
+    H = jax.hessian(lambda x: potential(p, road, q.at[:n].set(x)))(q[:n])
+    m = np.asarray(masses(p, m_rim, m_body))[:n]
+    Hs = np.asarray(H) / np.sqrt(np.outer(m, m))
+    return float(math.sqrt(max(np.max(np.linalg.eigvalsh(Hs)), 0.0)))
