@@ -83,7 +83,7 @@ def _prepare_out(path: str) -> str:
 # ----------------------------------------------------------------------------- arguments
 
 def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
-    p.add_argument("--model", default="rrt10", help="rrt10, rrt8 or rrt7")
+    p.add_argument("--model", default="rrt10", help="rrt10, rrt8 or rrt7 (simulate also: flexring)")
     p.add_argument("--tyre", default="frey_ps2", help="built-in tyre name or a parameter TOML file")
     p.add_argument("--params", dest="params_file", default=None, help="TOML file overriding parameters")
     p.add_argument("--load", type=float, default=5778.0, help="static vertical wheel load, N")
@@ -95,7 +95,10 @@ def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
         p.add_argument("--t-obstacle", type=float, default=None,
                        help="time at which the wheel centre passes the obstacle centre, s (default duration/2)")
         p.add_argument("--sample-rate", type=float, default=2000.0, help="output samples per second")
-        p.add_argument("--dt", type=float, default=None, help="integration step, s (default 1e-4)")
+        p.add_argument("--dt", type=float, default=None,
+                       help="integration step, s (default 1e-4; flexring: the longest stable step)")
+        p.add_argument("--segments", type=int, default=100, help="flexring: belt segments (50 .. 360)")
+        p.add_argument("--blocks", type=int, default=5, help="flexring: tread blocks per segment (1 .. 20)")
         for name, kind in (("height", float), ("length", float), ("bevel", float), ("depth", float),
                            ("width", float), ("period", float), ("count", int)):
             p.add_argument(f"--{name}", type=kind, default=None, help=f"road option ({name}, SI units)")
@@ -109,7 +112,8 @@ def _scenario(a):
                  if getattr(a, k, None) is not None)
     return Scenario(model=a.model, tyre=a.tyre, rig=a.rig, road=a.road, speed_kmh=a.speed, load=a.load,
                     duration=a.duration, params_file=a.params_file, road_options=opts,
-                    t_obstacle=a.t_obstacle, sample_rate=a.sample_rate, dt=a.dt)
+                    t_obstacle=a.t_obstacle, sample_rate=a.sample_rate, dt=a.dt,
+                    segments=getattr(a, "segments", 100), blocks=getattr(a, "blocks", 5))
 
 
 # ----------------------------------------------------------------------------- commands
@@ -122,12 +126,23 @@ def cmd_simulate(a) -> int:
     if os.path.exists(a.out) and not os.path.isdir(a.out):  # before the solve, not after it
         raise ValueError(f"--out {a.out!r} exists and is not a folder")
     scn = _scenario(a)
-    cols, summary, _ = simulate(scn)
+    if a.model == "flexring":
+        from .flexring_scenario import impact_index, simulate_flex
+        from .plots import write_belt_png
+
+        cols, summary, b = simulate_flex(scn)
+    else:
+        cols, summary, _ = simulate(scn)
     out = _prepare_out(a.out)
     summary["wall_s"] = time.perf_counter() - t0
     write_csv(os.path.join(out, "trace.csv"), cols)
     write_trace_png(os.path.join(out, "trace.png"), cols,
                     f"{a.model} {a.tyre} {a.rig} {a.road} {a.speed:g} km/h {a.load:g} N")
+    if a.model == "flexring":
+        i = impact_index(cols)
+        write_belt_png(os.path.join(out, "belt.png"), b["params"], b["profile"], b["q0"], b["states"][i],
+                       float(cols["t_s"][i]), f"flexring {a.tyre} {a.road} {a.speed:g} km/h {a.load:g} N, "
+                       f"{summary['segments']} segments: belt at the largest Fz")
     summary["wall_s"] = time.perf_counter() - t0
     write_json(os.path.join(out, "summary.json"), summary)
     f = summary["features"]
@@ -170,14 +185,32 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--population", type=int, default=256)
     p.add_argument("--generations", type=int, default=40)
     p.add_argument("--refine-steps", type=int, default=100)
+    p.add_argument("--refine-patience", type=int, default=10,
+                   help="stop the refinement after this many steps in which the best smooth loss fell by "
+                        "less than 0.1 %% (0: run every step; default 10)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--algorithm", default="cma-es", help="cma-es or ga")
     p.add_argument("--loss", default="both", help="peaks, trace or both")
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate in normalised log space")
     p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.npz")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--cpu-devices", type=int, default=None,
-                   help="split the CPU into this many JAX devices to shard the population (default: JAX's)")
+    p.add_argument("--cpu-devices", type=_cpu_devices, default="auto",
+                   help="split the CPU into this many JAX devices to shard the population (default: one per "
+                        "core, unless XLA_FLAGS or JAX_NUM_CPU_DEVICES already set it)")
+
+
+def _cpu_devices(s: str):
+    """`--cpu-devices N`; the default "auto" (argparse converts a string default only when
+    `fit` runs) is one device per core, or None where JAX's own setting stands (see
+    `fit.default_cpu_devices`); main() applies it before JAX starts."""
+    if s == "auto":
+        from .fit import default_cpu_devices
+
+        return default_cpu_devices()
+    return int(s)
+
+
+_cpu_devices.__name__ = "int"  # argparse's message for a bad value: "invalid int value"
 
 
 def cmd_fit(a) -> int:
@@ -192,7 +225,8 @@ def cmd_fit(a) -> int:
     free = DEFAULT_FREE if a.free is None else tuple(s.strip() for s in a.free.split(",") if s.strip())
     opts = FitOptions(measured=tuple(a.measured), scenario=_scenario(a), free=free,
                       bounds=load_bounds(a.bounds) if a.bounds else None, population=a.population,
-                      generations=a.generations, refine_steps=a.refine_steps, seed=a.seed,
+                      generations=a.generations, refine_steps=a.refine_steps,
+                      refine_patience=a.refine_patience, seed=a.seed,
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
                       progress=not a.no_progress)

@@ -3,6 +3,11 @@
 Builds one `identify.Test` per measured file (its scenario from the common options
 and its own `@key=value` options), runs the population search and the gradient
 refinement, and evaluates the result exactly. No file is written here.
+
+Compiled once each: the population evaluator (which also returns every member's
+forces, so the start's loss and the report's traces need no compile of their own),
+evosax's `ask` and `tell`, and the refinement's step (smooth value, forward-mode
+gradient and exact loss from one simulation).
 """
 
 from __future__ import annotations
@@ -37,10 +42,41 @@ class FitOptions:
     std0: float = 0.05
     lr: float = 3e-3
     n_starts: int = 4
+    refine_patience: int = 10  # stop the refinement after this many steps without progress (0: never)
+    refine_tol: float = 1e-3  # progress: the best smooth loss falls by this fraction
     tau_rel: float = DEFAULT_TAU_REL
     checkpoint: Optional[str] = None
     resume: bool = False
     progress: bool = True
+
+
+def default_cpu_devices() -> Optional[int]:
+    """One XLA CPU device per core, unless the user chose (or it is too late to choose).
+
+    None (leave JAX's default) when `XLA_FLAGS` sets `--xla_force_host_platform_device_count`,
+    `JAX_NUM_CPU_DEVICES` is set, `jax_num_cpu_devices` was configured, JAX's backends have
+    already started, or there is a single core. On an accelerator the CPU devices are
+    unused, so the choice is harmless there. The fit's results are bitwise the same on
+    any number of devices (`test_identify.py`).
+    """
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return None
+    if os.environ.get("JAX_NUM_CPU_DEVICES"):
+        return None
+    try:
+        if int(jax.config.jax_num_cpu_devices) > 0:
+            return None
+        from jax._src import xla_bridge
+
+        if xla_bridge.backends_are_initialized():
+            return None
+    except Exception:  # a JAX without these internals: leave its default
+        return None
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    return n if n > 1 else None
 
 
 def _positive_int(name, v, lo=1):
@@ -83,11 +119,17 @@ def run_fit(opts: FitOptions) -> dict:
     cfg = tests[0].built.cfg
     free = tuple(n for n in opts.free if n not in cfg.removed)
     space = Space.make(base, free, opts.bounds)
-    exact = make_objective(tests, space, base, opts.loss)
-    smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True)
+    # one compiled evaluator for everything exact: it returns each member's forces too
+    exact = make_objective(tests, space, base, opts.loss, with_forces=True)
     evaluate = population_evaluator(exact, opts.population)
     u0 = space.from_params(base)
-    loss_initial = float(jax.jit(exact)(u0))
+
+    def evaluate_one(u):
+        """Exact loss and forces of one point (the population all at u: no compile of its own)."""
+        losses, forces = evaluate(np.tile(np.asarray(u, float), (opts.population, 1)))
+        return float(losses[0]), jax.tree_util.tree_map(lambda x: np.asarray(x[0]), forces)
+
+    loss_initial, forces_initial = evaluate_one(u0)
     t_setup = time.perf_counter()
     meta = {"measured": list(opts.measured), "free": list(free), "loss": opts.loss, "model": opts.scenario.model,
             "tyre": opts.scenario.tyre, "generations_total": opts.generations}
@@ -96,26 +138,30 @@ def run_fit(opts: FitOptions) -> dict:
     res = search(evaluate, u0, opts.population, opts.generations, opts.seed, opts.algorithm, opts.std0,
                  opts.checkpoint, opts.resume, meta, opts.progress)
     t_search = time.perf_counter()
-    u_best, loss_best = res.best_u, res.best_loss
+    u_best, loss_best, forces_best = res.best_u, res.best_loss, res.best_aux
     if res.best_loss >= loss_initial:
-        u_best, loss_best = u0, loss_initial
+        u_best, loss_best, forces_best = u0, loss_initial, forces_initial
     refined = None
     if opts.refine_steps > 0:
+        _positive_int("refine-patience", opts.refine_patience, 0)
+        smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True,
+                                with_exact=True, with_forces=True)
         # the best member and the next best distinct draws are the starts (one vmapped call)
         starts = np.stack([u_best] + [np.clip(u_best + 0.01 * np.random.default_rng(opts.seed + k).standard_normal(len(u_best)), 0, 1)
                                       for k in range(1, opts.n_starts)])
-        refined = refine(smooth, exact, starts, opts.refine_steps, opts.lr, opts.progress)
+        refined = refine(smooth, None, starts, opts.refine_steps, opts.lr, opts.progress,
+                         patience=opts.refine_patience, tol=opts.refine_tol)
     t_refine = time.perf_counter()
-    u_final, loss_final = u_best, loss_best
+    u_final, loss_final, forces_final = u_best, loss_best, forces_best
     if refined is not None and refined.loss < loss_best:
-        u_final, loss_final = refined.u, refined.loss
+        u_final, loss_final, forces_final = refined.u, refined.loss, refined.aux
+    if forces_final is None:  # a finished search resumed: its best member's forces were not kept
+        _, forces_final = evaluate_one(u_final)
     p_final = space.to_params(u_final, base)
     p_final = type(base)(**{n: float(v) for n, v in p_final.to_dict().items()})
 
     per_test = []
-    for t in tests:
-        fx, fz, ok = t.forces(p_final)
-        fx0, fz0, _ = t.forces(base)
+    for t, (fx, fz, ok), (fx0, fz0, _) in zip(tests, forces_final, forces_initial):
         tg = t.target
         v_m, tm = feat.exact_features(tg.t, tg.fx, tg.fz, tg.windows)
         v_f, tf = feat.exact_features(tg.t, fx, fz, tg.windows)
@@ -140,7 +186,8 @@ def run_fit(opts: FitOptions) -> dict:
             "evaluations": res.evaluations + (refined.evaluations if refined else 0),
             "population": opts.population, "generations": opts.generations, "refine_steps": opts.refine_steps,
             "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,
-            "free": list(free), "devices": len(jax.devices()),
+            "free": list(free), "devices": evaluate.devices,
+            "refine_stopped_at": refined.stopped_at if refined else None,
             "fitted": {n: float(getattr(p_final, n)) for n in free},
             "initial": {n: float(getattr(base, n)) for n in free},
             "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search, "wall_s": wall,

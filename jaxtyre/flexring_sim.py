@@ -40,7 +40,7 @@ from .models.flexring import (
 from .models.flexring_params import FlexRingParams
 from .simulate import MAX_FORCE, Trace, sample_times
 
-STEP_SAFETY = 1.0  # omega_max dt (Verlet is stable below 2; contact stiffening and dampers take the rest)
+STEP_SAFETY = 1.6  # omega_max dt (Verlet is stable below 2; contact stiffening and dampers take the rest)
 
 
 class RigSpec(NamedTuple):

@@ -150,39 +150,62 @@ class Test:
 
 
 def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
-                   smooth_tau: Optional[float] = None, forward_mode: bool = False) -> Callable:
+                   smooth_tau: Optional[float] = None, forward_mode: bool = False,
+                   with_forces: bool = False, with_exact: bool = False) -> Callable:
     """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None).
 
-    `forward_mode`: differentiate it with `jax.jacfwd` (the refinement does).
+    `forward_mode`: differentiate it with `jax.jvp` / `jax.jacfwd` (the refinement does).
+    `with_exact` (with `smooth_tau`): `f(u) -> (smooth loss, exact loss)`, both from the
+    same simulation (the refinement gets the exact loss of every iterate for free).
+    `with_forces`: `f(u) -> (loss, forces)`, `forces` a tuple over the tests of
+    `(Fx, Fz, ok)` at the measured samples (the loss is the same, bitwise; `fit` reports
+    from these instead of compiling single simulations). With both: `(smooth, (exact, forces))`.
     """
     if kind not in LOSS_KINDS:
         raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
 
+    def clean(total, ok):
+        return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
+
     def f(u):
         p = space.to_params(u, base)
-        total, ok = 0.0, True
+        total, total_exact, ok, forces = 0.0, 0.0, True, []
         for t in tests:
             fx, fz, ok_t = t.forces(p, forward_mode)
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
+            if with_exact:  # no tangents needed through the exact loss
+                total_exact = total_exact + loss(t.target, jax.lax.stop_gradient(fx), jax.lax.stop_gradient(fz), kind)
             ok = ok & ok_t
-        return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
+            forces.append((jax.lax.stop_gradient(fx), jax.lax.stop_gradient(fz), ok_t))
+        out = clean(total, ok)
+        aux = (clean(total_exact, ok),) if with_exact else ()
+        if with_forces:
+            aux = aux + (tuple(forces),)
+        if not aux:
+            return out
+        return out, (aux[0] if len(aux) == 1 else aux)
 
     return f
 
 
 def population_evaluator(objective: Callable, population: int):
-    """Jitted `F(U[N, d]) -> losses[N]`, vmapped and sharded over every JAX device."""
+    """Jitted `F(U[N, d]) -> losses[N]`, vmapped and sharded over every JAX device.
+
+    If `objective` returns `(loss, aux)` (`make_objective(..., with_forces=True)`), so
+    does `F`, every leaf with the population axis first.
+    The population is split over the most devices that divide it evenly (all of them
+    when the population is a multiple of their number); `F.devices` says how many.
+    """
     devices = jax.devices()
-    n_dev = len(devices)
-    if population % n_dev:
-        raise ValueError(f"--population {population} must be a multiple of the {n_dev} JAX devices")
-    mesh = Mesh(np.array(devices), ("pop",))
+    n_dev = max(k for k in range(1, len(devices) + 1) if population % k == 0)
+    mesh = Mesh(np.array(devices[:n_dev]), ("pop",))
     sharded = NamedSharding(mesh, PartitionSpec("pop"))
     f = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=sharded)
 
     def evaluate(u):
         return f(jax.device_put(jnp.asarray(u), sharded))
 
+    evaluate.devices = n_dev
     return evaluate
 
 
@@ -216,6 +239,18 @@ class SearchResult:
     best_loss: float
     history: list  # rows: generation, best_loss, mean_loss, diverged, wall_s
     evaluations: int
+    best_aux: object = None  # the best member's aux output (forces), if `evaluate` returns one
+
+
+def _strong(tree):
+    """The same arrays without weak types: the state after `tell` has none, so `ask` and
+    `tell` (jitted) compile once instead of once for `init`'s state and again after."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype)
+                                  if isinstance(x, (jax.Array, np.ndarray, float, int)) else x, tree)
+
+
+def _split_aux(out):
+    return out if isinstance(out, tuple) else (out, None)
 
 
 def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, evaluations) -> None:
@@ -249,15 +284,21 @@ def _load_checkpoint(path: str, meta: dict, template):
 def search(evaluate, u0, population: int, generations: int, seed: int, algo: str = "cma-es",
            std0: float = 0.05, checkpoint: Optional[str] = None, resume: bool = False,
            meta: Optional[dict] = None, progress: bool = True) -> SearchResult:
-    """Population search in u-space; see the module docstring."""
+    """Population search in u-space; see the module docstring.
+
+    `evaluate(U) -> losses` or `-> (losses, aux)`; with aux, the best member's aux is kept
+    (`SearchResult.best_aux`). `ask` and `tell` are jitted (bitwise as evosax eagerly).
+    """
     from tqdm import tqdm
 
     dim = len(u0)
     es, params = _make_es(algo, population, dim, std0)
+    ask, tell = jax.jit(es.ask), jax.jit(es.tell)
     key = jax.random.PRNGKey(seed)
     state, evaluations = _init_state(es, params, algo, jax.random.fold_in(key, 10**6), jnp.asarray(u0),
-                                     evaluate, population, std0)
-    best_u, best_loss, history, start = np.asarray(u0), np.inf, [], 0
+                                     lambda u: _split_aux(evaluate(u))[0], population, std0)
+    state = _strong(state)
+    best_u, best_loss, best_aux, history, start = np.asarray(u0), np.inf, None, [], 0
     meta = dict(meta or {}, algo=algo, population=population, seed=seed, std0=std0, dim=dim)
     if resume and checkpoint and os.path.exists(checkpoint):
         state, best_u, best_loss, history, evaluations = _load_checkpoint(checkpoint, meta, state)
@@ -267,15 +308,16 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
                disable=None if progress else True, leave=False)
     for g in bar:
         k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g))
-        u, state = es.ask(k_ask, state, params)
+        u, state = ask(k_ask, state, params)
         u = jnp.clip(u, 0.0, 1.0)
-        fit = evaluate(u)
-        state, _ = es.tell(k_tell, u, fit, state, params)
+        fit, aux = _split_aux(evaluate(u))
+        state, _ = tell(k_tell, u, fit, state, params)
         fit_np = np.asarray(fit)
         evaluations += population
         i = int(np.argmin(fit_np))
         if fit_np[i] < best_loss:
             best_loss, best_u = float(fit_np[i]), np.asarray(u[i])
+            best_aux = None if aux is None else jax.tree_util.tree_map(lambda x: np.asarray(x[i]), aux)
         ok = fit_np < PENALTY
         mean = float(fit_np[ok].mean()) if ok.any() else PENALTY
         history.append([g, best_loss, mean, float((~ok).sum()), time.perf_counter() - wall0])
@@ -283,7 +325,7 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
         if checkpoint:
             _save_checkpoint(checkpoint, meta, state, best_u, best_loss, history, evaluations)
     bar.close()
-    return SearchResult(np.asarray(best_u), float(best_loss), history, evaluations)
+    return SearchResult(np.asarray(best_u), float(best_loss), history, evaluations, best_aux)
 
 
 # ----------------------------------------------------------------------------- refinement
@@ -294,16 +336,22 @@ class RefineResult:
     loss: float  # exact loss of the result
     history: list  # rows: step, best smooth loss over the starts
     evaluations: int
+    aux: object = None  # the result's forces, if the objective returns them
+    stopped_at: Optional[int] = None  # the step that stopped it early (None: ran every step)
 
 
-def value_and_grad_forward(f):
+def value_and_grad_forward(f, has_aux: bool = False):
     """`u -> (f(u), grad f(u))` by forward mode: one pass carries all `d` tangents.
 
     With ~10 parameters and a simulation of ~10^4 steps, forward mode needs no
     checkpointing of the trajectory and measured faster than reverse mode (README).
+    `has_aux`: `f(u) -> (value, aux)` gives `u -> (value, grad, aux)`.
     """
     def vg(u):
         basis = jnp.eye(u.shape[0], dtype=u.dtype)
+        if has_aux:
+            vals, tangents, aux = jax.vmap(lambda v: jax.jvp(f, (u,), (v,), has_aux=True))(basis)
+            return vals[0], tangents, jax.tree_util.tree_map(lambda x: x[0], aux)
         vals, tangents = jax.vmap(lambda v: jax.jvp(f, (u,), (v,)))(basis)
         return vals[0], tangents
 
@@ -311,18 +359,27 @@ def value_and_grad_forward(f):
 
 
 def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e-3,
-           progress: bool = True) -> RefineResult:
+           progress: bool = True, patience: int = 0, tol: float = 1e-3) -> RefineResult:
     """Adam on the smooth loss from several starts at once (one vmapped grad per step).
 
     `smooth_objective` must be forward-mode differentiable (`make_objective(...,
-    forward_mode=True)`).
+    forward_mode=True)`). If it returns `(smooth, exact)` or `(smooth, (exact, aux))`
+    (`make_objective(..., with_exact=True[, with_forces=True])`) the exact loss of every
+    iterate comes from the same simulation, the result is the best iterate of all steps
+    and starts (including the starts themselves and the last update), and
+    `exact_objective` is not used (may be None); otherwise the result is the best start
+    after the last update by `exact_objective`, as before.
+
+    `patience` > 0 (with the exact loss from the same simulation): stop early once the
+    best smooth loss over the starts has not improved by a relative `tol` for `patience`
+    steps.
     """
     from tqdm import tqdm
 
     u = jnp.asarray(starts)
+    n = int(u.shape[0])
     opt = optax.chain(optax.clip_by_global_norm(10.0), optax.adam(lr))
     state = jax.vmap(opt.init)(u)
-    vg = jax.jit(jax.vmap(value_and_grad_forward(smooth_objective)))
 
     @jax.jit
     def update(u, state, grad):
@@ -330,15 +387,47 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         upd, state = jax.vmap(opt.update)(grad, state, u)
         return jnp.clip(u + upd, 0.0, 1.0), state
 
-    history = []
-    for k in tqdm(range(steps), desc="refine", disable=None if progress else True, leave=False):
-        val, grad = vg(u)
-        history.append([k, float(jnp.min(val))])
+    probe = jax.eval_shape(smooth_objective, jax.ShapeDtypeStruct(u.shape[1:], u.dtype))
+    if not isinstance(probe, tuple):  # the original path: the exact loss compiled apart at the end
+        vg = jax.jit(jax.vmap(value_and_grad_forward(smooth_objective)))
+        history = []
+        for k in tqdm(range(steps), desc="refine", disable=None if progress else True, leave=False):
+            val, grad = vg(u)
+            history.append([k, float(jnp.min(val))])
+            u, state = update(u, state, grad)
+        exact = np.asarray(jax.jit(jax.vmap(exact_objective))(u))
+        i = int(np.argmin(exact))
+        return RefineResult(np.asarray(u[i]), float(exact[i]), history, n * (steps + 1))
+
+    vg = jax.jit(jax.vmap(value_and_grad_forward(smooth_objective, has_aux=True)))
+    history, best_u, best_exact, best_aux, stopped = [], None, np.inf, None, None
+    best_smooth, since = np.inf, 0
+    evaluations = 0
+    bar = tqdm(total=steps, desc="refine", disable=None if progress else True, leave=False)
+    for k in range(steps + 1):  # step `steps` only evaluates the last update
+        val, grad, aux = vg(u)
+        evaluations += n
+        exact, forces = aux if isinstance(aux, tuple) else (aux, None)
+        exact = np.asarray(exact)
+        i = int(np.argmin(exact))
+        if exact[i] < best_exact:
+            best_exact, best_u = float(exact[i]), np.asarray(u[i])
+            best_aux = None if forces is None else jax.tree_util.tree_map(lambda x: np.asarray(x[i]), forces)
+        if k == steps:
+            break
+        smooth = float(jnp.min(val))
+        history.append([k, smooth])
+        if smooth < best_smooth * (1.0 - tol):
+            best_smooth, since = smooth, 0
+        else:
+            since += 1
+            if patience and since >= patience:
+                stopped = k
+                break
         u, state = update(u, state, grad)
-    exact = np.asarray(jax.jit(jax.vmap(exact_objective))(u))
-    i = int(np.argmin(exact))
-    n = int(u.shape[0])
-    return RefineResult(np.asarray(u[i]), float(exact[i]), history, n * (steps + 1))
+        bar.update(1)
+    bar.close()
+    return RefineResult(best_u, best_exact, history, evaluations, best_aux, stopped)
 
 
 def build_test(name: str, built, t, fx, fz) -> Test:

@@ -192,3 +192,40 @@ def write_rumble_traces_png(path: str, t, traces: dict, title: str = "") -> None
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save(fig, path)
+
+
+def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, title: str) -> None:
+    """The flexible ring's belt and block tips at the impact against the static shape.
+
+    Left: the whole wheel; right: the contact region at true scale. Coordinates relative to
+    the rim centre at each instant (m); the road shown relative to it too.
+    """
+    from .models.flexring import RIM_X, RIM_Z, block_tips, nodes
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.6]})
+    x_road = np.asarray(profile.x)
+    z_road = np.asarray(profile.z)
+    for ax, zoom in zip(axes, (False, True)):
+        for q, label, style in ((q_static, "static (flat road)", "--"), (q_impact, f"impact t = {t_impact:.4f} s", "-")):
+            q = np.asarray(q)
+            c = np.array([q[RIM_X], q[RIM_Z]])
+            X = np.asarray(nodes(p, q)) - c
+            tips = np.asarray(block_tips(p, np.asarray(nodes(p, q)))).reshape(-1, 2) - c
+            ring = np.vstack([X, X[:1]])
+            ax.plot(ring[:, 0], ring[:, 1], style, lw=1.2, label=f"belt, {label}")
+            ax.plot(tips[:, 0], tips[:, 1], ".", ms=1.5)
+            if q is q_impact or zoom is False:
+                sel = np.abs(x_road - c[0]) < 0.5
+                ax.plot(x_road[sel] - c[0], z_road[sel] - c[1], "k-", lw=1.0,
+                        label="road (impact)" if q is q_impact else None)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x - x_rim [m]")
+        ax.set_ylabel("z - z_rim [m]")
+        if zoom:
+            r = p.r_free
+            ax.set_xlim(-0.18, 0.18)
+            ax.set_ylim(-r - 0.02, -r + 0.06)
+            ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save(fig, path)

@@ -58,6 +58,8 @@ class Scenario:
     t_obstacle: Optional[float] = None  # s, default duration / 2
     sample_rate: float = DEFAULT_SAMPLE_RATE
     dt: Optional[float] = None
+    segments: int = 100  # flexring only: belt segments
+    blocks: int = 5  # flexring only: tread blocks per segment
 
     @property
     def speed(self) -> float:

@@ -46,7 +46,7 @@ rotation $\omega^2 = k_t / \rho A$ and breathing $\omega^2 = (k_r + (EA - T_0)/R
 6. Bending stiffness $EI$: calibrated (`calibrate_bending`, a secant search over static solves)
    so that the static deflection at the reference load equals load / $K_V$, with the rigid
    ring's vertical stiffness $1/K_V = 1/k_z + 1/k_{vr} + 1/k_\mathrm{contact}$.
-7. Membrane stiffness $EA = 200\,T_0$ (no source gives one: a nearly inextensible belt, 0.5 %
+7. Membrane stiffness $EA = 50\,T_0$ (no source gives one: a nearly inextensible belt, 2 %
    strain under inflation); damping: sidewall time constants from the rigid ring
    ($c = \tau k$, $\tau_r = c_x/k_x$, $\tau_t = c_\theta/k_\theta$), belt extension and bending
    $\tau = 10^{-5}$ s (numerical hygiene for the highest belt modes).
@@ -66,7 +66,7 @@ from ..params import TyreParams
 
 TREAD_DEPTH = 8e-3  # m, seed 002 Table 1 (van tyre), used for every tyre
 TREAD_BASE = 2e-3  # m, rubber over the belt at zero tread depth (d_tread,0)
-EA_OVER_T0 = 200.0  # membrane stiffness over inflation tension
+EA_OVER_T0 = 50.0  # membrane stiffness over inflation tension
 TAU_BELT = 1e-5  # s, extension and bending damping time constant
 MU_P_SLOPE = 0.1  # friction falls by 10 % per inflation pressure of block pressure above it ...
 MU_P_MIN, MU_P_MAX = 0.7, 1.1  # ... within these factors

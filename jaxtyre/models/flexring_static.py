@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .flexring import RIM_X, RIM_Z, G, circle, masses, n_coords, potential
+from .flexring import RIM_X, RIM_Z, G, circle, masses, n_coords, strains, tyre_forces
 from .flexring_params import FlexRingParams
 
 MAX_NEWTON = 80
@@ -33,9 +33,11 @@ def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin):
     """Residual and Jacobian of the static equations in the unknowns y = (X flat, z_r)."""
     n = 2 * p.n_seg
 
+    ps = p.replace(mu0=0.0, ct_block=0.0)  # frictionless: the blocks' tangential force is zero
+
     def residual(y):
         q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
-        Q = -jax.grad(lambda qq: potential(p, road, qq))(q)
+        Q = conservative_forces(ps, road, q)
         X = y[:n].reshape(p.n_seg, 2)
         c = jnp.stack([x_r, y[n]])
         f = Q[:n].reshape(p.n_seg, 2) + p.m_node * spin**2 * (X - c)
@@ -75,22 +77,51 @@ def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: f
 
 
 def contact_length(p: FlexRingParams, road, q) -> float:
-    """Length (m) along x of the blocks in contact (tip below the road)."""
-    from .flexring import strains
+    """Contact length (m) along x: between the zero crossings of the block penetration.
 
+    The blocks in belt order; the crossings on either side of the bottom's contact run are
+    interpolated linearly in the penetration, so the length varies smoothly with the load.
+    """
     g = strains(p, road, q)
-    touching = np.asarray(g.delta) > 0
-    if not touching.any():
+    delta = np.asarray(g.delta).reshape(-1)
+    x = np.asarray(g.x_tip).reshape(-1)
+    m = delta.size
+    bottom = int(np.argmax(delta))
+    shift = m // 2 - bottom  # centre the contact run
+    delta, x = np.roll(delta, shift), np.roll(x, shift)
+    if delta[m // 2] <= 0:
         return 0.0
-    x = np.asarray(g.x_tip)[touching]
-    pitch = 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
-    return float(x.max() - x.min() + pitch)
+    k1 = m // 2
+    while k1 > 0 and delta[k1 - 1] > 0:
+        k1 -= 1
+    k2 = m // 2
+    while k2 < m - 1 and delta[k2 + 1] > 0:
+        k2 += 1
+
+    def crossing(i_out, i_in):
+        t = -delta[i_out] / (delta[i_in] - delta[i_out])
+        return x[i_out] + t * (x[i_in] - x[i_out])
+
+    return float(abs(crossing(k2 + 1, k2) - crossing(k1 - 1, k1)))
+
+
+def conservative_forces(p: FlexRingParams, road, q):
+    """$-\\nabla U$ at rest (no velocities; with `p.mu0` = 0 no tangential block force): `tyre_forces`."""
+    z = jnp.zeros_like(q)
+    return tyre_forces(p, road, q, z, strains(p, road, q).x_tip, 1.0).Q
+
+
+@jax.jit
+def _stiffness(p: FlexRingParams, road, q):
+    n = 2 * p.n_seg
+    ps = p.replace(mu0=0.0, ct_block=0.0)
+    return -jax.jacfwd(lambda x: conservative_forces(ps, road, q.at[:n].set(x))[:n])(q[:n])
 
 
 def fastest_rate(p: FlexRingParams, road, q, m_rim=1.0, m_body=1.0) -> float:
     """Largest natural angular frequency (rad/s) of the nodes linearised at `q` (contact included)."""
     n = 2 * p.n_seg
-    H = jax.hessian(lambda x: potential(p, road, q.at[:n].set(x)))(q[:n])
+    H = _stiffness(p, road, q)
     m = np.asarray(masses(p, m_rim, m_body))[:n]
     Hs = np.asarray(H) / np.sqrt(np.outer(m, m))
     return float(math.sqrt(max(np.max(np.linalg.eigvalsh(Hs)), 0.0)))

@@ -1,0 +1,132 @@
+"""A test scenario run with the flexible ring (`--model flexring`): build, check, simulate.
+
+The flexible ring takes the same `Scenario` as the rigid ring models (tyre, rig, road,
+speed, load, duration, sampling) plus its discretisation (`segments`, `blocks`). Its
+blocks touch the actual road profile averaged over one block's footprint (a block is
+that long; it also keeps the potential's gradient bounded at sharp edges), never the
+enveloping filter's effective road.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .flexring_sim import RigSpec, make_flex_simulator, rolling_start, stable_step, to_trace
+from .models.flexring import ContactRoad
+from .models.flexring_static import contact_length, fastest_rate, static_solve
+from .models.flexring_tyres import flexring_tyre
+from .scenario import MAX_STEPS, Scenario, _positive, build_road, load_tyre, trace_columns, trace_features
+from .simulate import sample_times
+from .tyres import TYRE_NAMES
+
+
+def contact_road(profile, footprint: float) -> ContactRoad:
+    """The profile averaged over `footprint` (m) with a centred box filter, on its own grid."""
+    z = np.asarray(profile.z, dtype=float)
+    k = max(1, int(round(footprint / profile.dx)))
+    if k > 1:
+        pad = np.concatenate([np.full(k, z[0]), z, np.full(k, z[-1])])
+        c = np.concatenate([[0.0], np.cumsum(pad)])
+        lo = np.arange(z.size) + k - k // 2
+        z = (c[lo + k] - c[lo]) / k
+    return ContactRoad(float(profile.x0), float(profile.dx), jnp.asarray(z))
+
+
+def build_flex(scn: Scenario):
+    """Validate and build a flexible ring scenario: returns a dict of everything `run` needs."""
+    if scn.rig not in ("fixed-axle", "quarter-car"):
+        raise ValueError(f"--rig {scn.rig!r} is unknown: choose one of fixed-axle, quarter-car")
+    if scn.tyre not in TYRE_NAMES:
+        raise ValueError(f"--model flexring needs a built-in tyre ({', '.join(TYRE_NAMES)}), not --tyre {scn.tyre!r}")
+    if scn.params_file is not None:
+        raise ValueError("--params applies to the rigid ring models; --model flexring is built from the tyre's data")
+    _positive("speed", scn.speed_kmh, allow_zero=True)
+    _positive("load", scn.load)
+    _positive("duration", scn.duration)
+    _positive("sample-rate", scn.sample_rate)
+    if scn.duration > 60:
+        raise ValueError(f"--duration = {scn.duration:g} s must be <= 60 s")
+    tp, qc = load_tyre(scn.tyre, scn.load, None, rig=scn.rig)
+    p = flexring_tyre(scn.tyre, scn.segments, scn.blocks)
+    n_samples = int(round(scn.duration * scn.sample_rate)) + 1
+    if n_samples < 2:
+        raise ValueError(f"--sample-rate = {scn.sample_rate:g} Hz over --duration {scn.duration:g} s gives "
+                         f"{n_samples} output sample; it must give at least 2")
+    profile, _, x_start, z_start = build_road(scn, tp)
+    pitch = 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
+    road = contact_road(profile, pitch)
+    V = scn.speed
+    spin = V / p.r_belt
+    if scn.rig == "quarter-car":
+        if qc is None:
+            raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks")
+        m_rim = float(qc.m_unsprung) - p.belt_mass
+        if m_rim <= 0:
+            raise ValueError(f"m_unsprung = {float(qc.m_unsprung):g} kg must exceed the belt mass ({p.belt_mass:g} kg)")
+        rig = RigSpec(True, V, m_rim, float(qc.m_body), float(qc.k_susp), float(qc.c_susp))
+        static_load = (m_rim + float(qc.m_body)) * 9.81
+    else:
+        rig = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
+        static_load = scn.load
+    q0, info = static_solve(p, road, static_load, x_r=x_start, spin=spin, z_road=z_start)
+    omega = fastest_rate(p, road, q0)
+    auto = stable_step(omega, scn.sample_rate)
+    if scn.dt is None:
+        dt = auto
+    else:
+        dt = _positive("dt", scn.dt)
+        if omega * dt > 2.0:
+            raise ValueError(f"--dt = {dt:g} s is more than velocity Verlet survives for the flexible ring: its fastest "
+                             f"mode has omega = {omega:.4g} rad/s, so omega dt = {omega * dt:.3g} > 2; "
+                             f"use --dt <= {auto:.3g} s")
+    if scn.duration / dt > MAX_STEPS:
+        raise ValueError(f"--dt = {dt:g} s over --duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
+                         f"at most {MAX_STEPS} are allowed")
+    qd0 = rolling_start(p, q0, V, spin)
+    sim = make_flex_simulator(p, rig, scn.duration, scn.sample_rate, dt, return_states=True)
+    return {"scenario": scn, "params": p, "tyre_params": tp, "rig": rig, "profile": profile, "road": road,
+            "q0": q0, "qd0": qd0, "static": info, "omega_max": omega, "sim": sim, "run": jax.jit(sim),
+            "contact_length_m": contact_length(p, road, q0), "static_load_N": static_load}
+
+
+def simulate_flex(scn: Scenario):
+    """Run one flexible ring scenario: `(trace_columns, summary, built)`; `built["states"]` holds q at each sample."""
+    t0 = time.perf_counter()
+    b = build_flex(scn)
+    t1 = time.perf_counter()
+    args = (b["params"], b["road"], b["q0"], b["qd0"])
+    compiled = b["run"].lower(*args).compile()
+    t2 = time.perf_counter()
+    outs, states = jax.block_until_ready(compiled(*args))
+    t3 = time.perf_counter()
+    ts = np.asarray(sample_times(scn.duration, scn.sample_rate))
+    tr = to_trace(outs, ts, b["q0"])
+    cols = trace_columns(tr, scn.rig)
+    b["states"] = np.asarray(states)
+    b["energy"] = np.asarray(outs.energy)
+    b["compiled"] = compiled
+    p = b["params"]
+    summary = {
+        "model": "flexring", "tyre": scn.tyre, "rig": scn.rig, "road": scn.road,
+        "road_options": dict(scn.road_options), "speed_kmh": scn.speed_kmh, "load_N": scn.load,
+        "duration_s": scn.duration, "sample_rate_hz": scn.sample_rate,
+        "segments": p.n_seg, "blocks_per_segment": p.n_blocks,
+        "ok": bool(tr.ok), "features": trace_features(cols),
+        "static": {"deflection_m": b["static"]["deflection_m"], "contact_length_m": b["contact_length_m"],
+                   "load_N": b["static_load_N"]},
+        "solver": {"kind": "velocity Verlet + implicit friction", "dt_s": b["sim"].dt,
+                   "steps": b["sim"].steps_per_sample * (len(ts) - 1), "omega_max_rad_s": b["omega_max"]},
+        "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()},
+        "build_s": t1 - t0, "compile_s": t2 - t1, "run_s": t3 - t2, "real_time_factor": (t3 - t2) / scn.duration,
+    }
+    return cols, summary, b
+
+
+def impact_index(cols: dict) -> int:
+    """Sample of the largest vertical force (the impact)."""
+    return int(np.argmax(cols["Fz_N"]))
