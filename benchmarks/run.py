@@ -497,8 +497,11 @@ def worker_fit(a):
 
     import jaxtyre  # noqa: F401
     from experiments.recovery import make_draw
-    from jaxtyre.fit import FitOptions, run_fit
+    from jaxtyre.fit import FitOptions, default_cpu_devices, run_fit
     from jaxtyre.scenario import Scenario
+
+    if not a.cpu_devices:  # as `jaxtyre fit`: one XLA CPU device per core unless chosen (XLA_FLAGS)
+        _set_devices(default_cpu_devices())
 
     with tempfile.TemporaryDirectory() as tmp:
         t_d = time.perf_counter()
@@ -507,14 +510,16 @@ def worker_fit(a):
         t0 = time.perf_counter()
         r = run_fit(FitOptions(measured=(meas,), scenario=Scenario(), population=a.fit_population,
                                generations=a.fit_generations, refine_steps=a.fit_refine_steps, seed=1,
-                               loss="both", progress=False))
+                               refine_patience=a.fit_refine_patience, loss="both", progress=False))
         wall = time.perf_counter() - t0
     s = r["summary"]
     return {"fit_wall_s": wall, "make_draw_s": t_draw, "process_wall_s": time.perf_counter() - t_proc,
             "setup_s": s["setup_s"], "search_s": s["search_s"], "refine_s": s["refine_s"],
             "loss_initial": s["loss_initial"], "loss_final": s["loss_final"], "evaluations": s["evaluations"],
             "population": a.fit_population, "generations": a.fit_generations, "refine_steps": a.fit_refine_steps,
-            "devices": len(jax.devices()), "peak_rss_mb": rss_mb()}
+            "refine_patience": a.fit_refine_patience, "refine_stopped_at": s["refine_stopped_at"],
+            "loss_search": s["loss_search"], "loss_refined": s["loss_refined"],
+            "devices": s["devices"], "jax_devices": len(jax.devices()), "peak_rss_mb": rss_mb()}
 
 
 def run_worker(kind, extra, n_devices=None, pin_one_core=False, timeout=None):
@@ -622,6 +627,10 @@ def main():
     ap.add_argument("--fit-population", type=int, default=256)
     ap.add_argument("--fit-generations", type=int, default=40)
     ap.add_argument("--fit-refine-steps", type=int, default=100)
+    ap.add_argument("--fit-refine-patience", type=int, default=10,
+                    help="the fit's refinement early stop (as jaxtyre fit --refine-patience; 0: every step)")
+    ap.add_argument("--only-fit", action="store_true",
+                    help="measure fit_wall_s alone (the fit worker in a fresh process) and print its JSON")
     ap.add_argument("--skip-cli", action="store_true")
     ap.add_argument("--spread-runs", type=int, default=3,
                     help="fresh processes re-measuring the headline path at population <= 1024 (0: skip)")
@@ -648,6 +657,17 @@ def main():
         res = {"scaling": worker_scaling, "fit": worker_fit, "profile": worker_profile}[a.worker](a)
         print(json.dumps(res))
         return res
+
+    if a.only_fit:
+        extra = ["--fit-population", str(a.fit_population), "--fit-generations", str(a.fit_generations),
+                 "--fit-refine-steps", str(a.fit_refine_steps), "--fit-refine-patience", str(a.fit_refine_patience)]
+        if a.cpu_devices:
+            extra += ["--cpu-devices", str(a.cpu_devices)]
+        la, meter = loadavg(), CpuMeter()
+        fit = run_worker("fit", extra)
+        fit.update(loadavg_before=la, cpu=meter.read())
+        print(json.dumps(fit))
+        return fit
 
     t_start, run_meter = time.perf_counter(), CpuMeter()
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
@@ -763,7 +783,7 @@ def main():
     fit = None
     if not a.skip_fit:
         extra = ["--fit-population", str(a.fit_population), "--fit-generations", str(a.fit_generations),
-                 "--fit-refine-steps", str(a.fit_refine_steps)]
+                 "--fit-refine-steps", str(a.fit_refine_steps), "--fit-refine-patience", str(a.fit_refine_patience)]
         if a.cpu_devices:
             extra += ["--cpu-devices", str(a.cpu_devices)]
         la, meter = loadavg(), CpuMeter()
@@ -772,7 +792,8 @@ def main():
         fit["cpu"] = meter.read()
         print(f"fit (recovery draw 1, {a.fit_population} x {a.fit_generations} + {a.fit_refine_steps}, "
               f"{fit['devices']} device(s)): {fit['fit_wall_s']:.1f} s (setup {fit['setup_s']:.1f}, search "
-              f"{fit['search_s']:.1f}, refine {fit['refine_s']:.1f}); peak RSS {fit['peak_rss_mb']:.0f} MB; other jobs "
+              f"{fit['search_s']:.1f}, refine {fit['refine_s']:.1f}, stopped at step "
+              f"{fit['refine_stopped_at']}); peak RSS {fit['peak_rss_mb']:.0f} MB; other jobs "
               f"{fit['cpu'].get('other_jobs_cores', float('nan')):.2f} cores", flush=True)
 
     # ---- scaling ---------------------------------------------------------------------------

@@ -127,7 +127,7 @@ def run_fit(opts: FitOptions) -> dict:
     def evaluate_one(u):
         """Exact loss and forces of one point (the population all at u: no compile of its own)."""
         losses, forces = evaluate(np.tile(np.asarray(u, float), (opts.population, 1)))
-        return float(losses[0]), jax.tree_util.tree_map(lambda x: np.asarray(x[0]), forces)
+        return float(np.asarray(losses)[0]), jax.tree_util.tree_map(lambda x: np.asarray(x)[0], forces)
 
     loss_initial, forces_initial = evaluate_one(u0)
     t_setup = time.perf_counter()
@@ -153,7 +153,8 @@ def run_fit(opts: FitOptions) -> dict:
                          patience=opts.refine_patience, tol=opts.refine_tol)
     t_refine = time.perf_counter()
     u_final, loss_final, forces_final = u_best, loss_best, forces_best
-    if refined is not None and refined.loss < loss_best:
+    # kept only if it beats the search (by more than rounding: its first iterate is the search's best)
+    if refined is not None and refined.loss < loss_best * (1.0 - 1e-12):
         u_final, loss_final, forces_final = refined.u, refined.loss, refined.aux
     if forces_final is None:  # a finished search resumed: its best member's forces were not kept
         _, forces_final = evaluate_one(u_final)

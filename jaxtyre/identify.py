@@ -317,7 +317,7 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
         i = int(np.argmin(fit_np))
         if fit_np[i] < best_loss:
             best_loss, best_u = float(fit_np[i]), np.asarray(u[i])
-            best_aux = None if aux is None else jax.tree_util.tree_map(lambda x: np.asarray(x[i]), aux)
+            best_aux = None if aux is None else jax.tree_util.tree_map(lambda x: np.asarray(x)[i], aux)
         ok = fit_np < PENALTY
         mean = float(fit_np[ok].mean()) if ok.any() else PENALTY
         history.append([g, best_loss, mean, float((~ok).sum()), time.perf_counter() - wall0])
@@ -412,7 +412,7 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         i = int(np.argmin(exact))
         if exact[i] < best_exact:
             best_exact, best_u = float(exact[i]), np.asarray(u[i])
-            best_aux = None if forces is None else jax.tree_util.tree_map(lambda x: np.asarray(x[i]), forces)
+            best_aux = None if forces is None else jax.tree_util.tree_map(lambda x: np.asarray(x)[i], forces)
         if k == steps:
             break
         smooth = float(jnp.min(val))
