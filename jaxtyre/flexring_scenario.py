@@ -18,7 +18,7 @@ import numpy as np
 
 from .flexring_sim import RigSpec, make_flex_simulator, rolling_start, stable_step, to_trace
 from .models.flexring import ContactRoad
-from .models.flexring_static import contact_length, fastest_rate, static_solve
+from .models.flexring_static import contact_length, longest_step, static_solve
 from .models.flexring_tyres import flexring_tyre
 from .scenario import MAX_STEPS, Scenario, _positive, build_road, load_tyre, trace_columns, trace_features
 from .simulate import sample_times
@@ -74,15 +74,15 @@ def build_flex(scn: Scenario):
         rig = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
         static_load = scn.load
     q0, info = static_solve(p, road, static_load, x_r=x_start, spin=spin, z_road=z_start)
-    omega = fastest_rate(p, road, q0)
-    auto = stable_step(omega, scn.sample_rate)
+    limit, omega = longest_step(p, road, q0)
+    auto = stable_step(limit, scn.sample_rate)
     if scn.dt is None:
         dt = auto
     else:
         dt = _positive("dt", scn.dt)
-        if omega * dt > 2.0:
-            raise ValueError(f"--dt = {dt:g} s is more than velocity Verlet survives for the flexible ring: its fastest "
-                             f"mode has omega = {omega:.4g} rad/s, so omega dt = {omega * dt:.3g} > 2; "
+        if dt > limit:
+            raise ValueError(f"--dt = {dt:g} s is more than velocity Verlet survives for the flexible ring: the "
+                             f"linearised tyre's stability limit is {limit:.3g} s (fastest mode {omega:.4g} rad/s); "
                              f"use --dt <= {auto:.3g} s")
     if scn.duration / dt > MAX_STEPS:
         raise ValueError(f"--dt = {dt:g} s over --duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
@@ -90,7 +90,7 @@ def build_flex(scn: Scenario):
     qd0 = rolling_start(p, q0, V, spin)
     sim = make_flex_simulator(p, rig, scn.duration, scn.sample_rate, dt, return_states=True)
     return {"scenario": scn, "params": p, "tyre_params": tp, "rig": rig, "profile": profile, "road": road,
-            "q0": q0, "qd0": qd0, "static": info, "omega_max": omega, "sim": sim, "run": jax.jit(sim),
+            "q0": q0, "qd0": qd0, "static": info, "omega_max": omega, "dt_limit": limit, "sim": sim, "run": jax.jit(sim),
             "contact_length_m": contact_length(p, road, q0), "static_load_N": static_load}
 
 
@@ -120,7 +120,8 @@ def simulate_flex(scn: Scenario):
         "static": {"deflection_m": b["static"]["deflection_m"], "contact_length_m": b["contact_length_m"],
                    "load_N": b["static_load_N"]},
         "solver": {"kind": "velocity Verlet + implicit friction", "dt_s": b["sim"].dt,
-                   "steps": b["sim"].steps_per_sample * (len(ts) - 1), "omega_max_rad_s": b["omega_max"]},
+                   "steps": b["sim"].steps_per_sample * (len(ts) - 1), "omega_max_rad_s": b["omega_max"],
+                   "stability_limit_s": b["dt_limit"]},
         "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()},
         "build_s": t1 - t0, "compile_s": t2 - t1, "run_s": t3 - t2, "real_time_factor": (t3 - t2) / scn.duration,
     }

@@ -40,7 +40,7 @@ from .models.flexring import (
 from .models.flexring_params import FlexRingParams
 from .simulate import MAX_FORCE, Trace, sample_times
 
-STEP_SAFETY = 1.6  # omega_max dt (Verlet is stable below 2; contact stiffening and dampers take the rest)
+STEP_SAFETY = 0.8  # of the longest stable step at the static state (the contact stiffens at the obstacle)
 
 
 class RigSpec(NamedTuple):
@@ -178,8 +178,8 @@ def to_trace(outs: FlexOutput, ts, q0) -> Trace:
                  outs.z_rim - q0[RIM_Z], outs.az_rim, outs.z_body - q0[BODY_Z], outs.az_body, ok)
 
 
-def stable_step(omega_max: float, sample_rate: float) -> float:
-    """Longest step (s) with omega_max dt <= STEP_SAFETY that divides the output interval."""
+def stable_step(limit: float, sample_rate: float) -> float:
+    """Longest step (s) below STEP_SAFETY x `limit` (the linear stability limit) that divides the output interval."""
     interval = 1.0 / sample_rate
-    k = max(1, math.ceil(interval / (STEP_SAFETY / omega_max)))
+    k = max(1, math.ceil(interval / (STEP_SAFETY * limit)))
     return interval / k

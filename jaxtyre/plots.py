@@ -229,3 +229,39 @@ def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, t
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save(fig, path)
+
+
+def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
+    """A grid of overlaid traces: one row of panels per entry of `rows`, one panel per channel.
+
+    Each row is a dict: `title`, `t` (s), `channels` = [(ylabel, {label: values}), ...]
+    (the first label is the reference, drawn in black), optional `window` = (t0, t1) s.
+    """
+    n = len(rows)
+    m = max(len(r["channels"]) for r in rows)
+    fig, ax = plt.subplots(n, m, figsize=(4.2 * m, 2.5 * n + 0.6), squeeze=False)
+    styles = ("-", "--", "-.", ":")
+    for i, r in enumerate(rows):
+        t = np.asarray(r["t"])
+        for j, (ylabel, series) in enumerate(r["channels"]):
+            a = ax[i, j]
+            for k, (label, y) in enumerate(series.items()):
+                if k == 0:
+                    a.plot(t, np.asarray(y), "-", color="k", lw=1.6, alpha=0.75, label=label)
+                else:
+                    a.plot(t, np.asarray(y), styles[(k - 1) % 4], color=f"C{k - 1}", lw=1.1, label=label)
+            a.set_ylabel(ylabel, fontsize=8)
+            a.tick_params(labelsize=7)
+            if r.get("window") is not None:
+                a.set_xlim(*r["window"])
+            a.set_title(r["title"], fontsize=8)
+            if i == 0 and j == 0:
+                a.legend(fontsize=7, loc="best")
+        for j in range(len(r["channels"]), m):
+            ax[i, j].set_visible(False)
+    for j in range(m):
+        ax[n - 1, j].set_xlabel("t [s]", fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    save(fig, path)

@@ -158,8 +158,9 @@ def strains(p: FlexRingParams, road: ContactRoad, q, idx=None) -> Strains:
 def sidewall_radial_force(p: FlexRingParams, u):
     r"""Radial sidewall force (N): stiffness $k_r(1 + a)$ in extension, $k_r(1 - a)$ in compression.
 
-    $f(u) = k_r\,[u + a(\sqrt{u^2 + s^2} - s)]$, $s$ = `SIDEWALL_BLEND`: tangent $k_r$ at
-    $u = 0$ (the linearised ring's foundation), an inflated sidewall's stiffer pull and softer push.
+    $f(u) = k_r\,[u + a(\sqrt{u^2 + s^2} - s)]$, $s$ = `SIDEWALL_BLEND`, $a$ = `kr_asym`: tangent
+    $k_r$ at $u = 0$ (the linearised ring's foundation); an inflated sidewall pulls harder
+    than it pushes.
     """
     s = SIDEWALL_BLEND
     return p.k_r * (u + p.kr_asym * (jnp.sqrt(u * u + s * s) - s))

@@ -118,6 +118,34 @@ def _stiffness(p: FlexRingParams, road, q):
     return -jax.jacfwd(lambda x: conservative_forces(ps, road, q.at[:n].set(x))[:n])(q[:n])
 
 
+@jax.jit
+def _damping(p: FlexRingParams, road, q):
+    n = 2 * p.n_seg
+    tips = strains(p, road, q).x_tip
+    ps = p.replace(mu0=0.0, ct_block=0.0)
+    return -jax.jacfwd(lambda v: tyre_forces(ps, road, q, jnp.zeros_like(q).at[:n].set(v), tips, 1.0).Q[:n])(
+        jnp.zeros(n))
+
+
+def longest_step(p: FlexRingParams, road, q) -> tuple[float, float]:
+    """Longest stable velocity Verlet step (s) at `q`, and the fastest natural frequency (rad/s).
+
+    Per mode $i$ of the nodes linearised at `q` (contact included): $\omega_i\,\Delta t <
+    2(\sqrt{1 + \zeta_i^2} - \zeta_i)$, the limit of the kick-drift-kick scheme with the
+    damping force taken at the half-step velocity; $\zeta_i = \phi_i^\top C \phi_i / (2\omega_i)$
+    from the mass-normalised mode shapes.
+    """
+    n = 2 * p.n_seg
+    K = np.asarray(_stiffness(p, road, q))
+    C = np.asarray(_damping(p, road, q))
+    m = p.m_node
+    w2, vec = np.linalg.eigh(0.5 * (K + K.T) / m)
+    w = np.sqrt(np.maximum(w2, 1e-12))
+    zeta = np.einsum("ik,ij,jk->k", vec, 0.5 * (C + C.T) / m, vec) / (2.0 * w)
+    limit = 2.0 * (np.sqrt(1.0 + zeta**2) - zeta) / w
+    return float(np.min(limit)), float(np.max(w))
+
+
 def fastest_rate(p: FlexRingParams, road, q, m_rim=1.0, m_body=1.0) -> float:
     """Largest natural angular frequency (rad/s) of the nodes linearised at `q` (contact included)."""
     n = 2 * p.n_seg
@@ -125,3 +153,40 @@ def fastest_rate(p: FlexRingParams, road, q, m_rim=1.0, m_body=1.0) -> float:
     m = np.asarray(masses(p, m_rim, m_body))[:n]
     Hs = np.asarray(H) / np.sqrt(np.outer(m, m))
     return float(math.sqrt(max(np.max(np.linalg.eigvalsh(Hs)), 0.0)))
+
+
+def ring_modes(p: FlexRingParams, n_max: int = 3) -> list[dict]:
+    """Natural frequencies of the unloaded ring on a clamped rim, by circumferential order n.
+
+    The nodes' stiffness matrix at the inflated circle (no road contact), eigenvectors
+    sorted by their dominant Fourier order of the radial + tangential displacement; for each
+    n <= `n_max` the lowest frequency (Hz; the n >= 1 modes come as cos/sin pairs).
+    """
+    from .flexring_params import continuum, ring_frequencies
+
+    road = ContactRoadFar()
+    q = _pack(p, circle(p, jnp.zeros(2)), 0.0, 0.0)
+    n = 2 * p.n_seg
+    K = np.asarray(_stiffness(p, road, q))
+    m = p.m_node
+    w2, vec = np.linalg.eigh(0.5 * (K + K.T) / m)
+    a = np.arange(p.n_seg) * p.dphi
+    er = np.stack([np.cos(a), np.sin(a)], axis=1)
+    et = np.stack([-np.sin(a), np.cos(a)], axis=1)
+    found: dict[int, float] = {}
+    for k in np.argsort(w2):
+        X = vec[:, k].reshape(p.n_seg, 2)
+        spec = np.abs(np.fft.rfft(np.sum(X * er, axis=1))) ** 2 + np.abs(np.fft.rfft(np.sum(X * et, axis=1))) ** 2
+        order = int(np.argmax(spec))
+        if order <= n_max and order not in found:
+            found[order] = math.sqrt(max(w2[k], 0.0)) / (2 * math.pi)
+    c = continuum(p)
+    return [{"n": order, "discrete_hz": found.get(order, float("nan")),
+             "analytic_hz": float(ring_frequencies(**c, n=order)[0])} for order in range(n_max + 1)]
+
+
+def ContactRoadFar():
+    """A road far below the tyre (no block touches it)."""
+    from .flexring import ContactRoad
+
+    return ContactRoad(-2.0, 1.0, jnp.full(5, -10.0))

@@ -11,7 +11,10 @@ solve gives
   ($1/K_V = 1/k_z + 1/k_{vr} + 1/k_\mathrm{contact}$), and
 - the contact length $2a$ of the rigid ring's pressure-area rule (load = pressure x area).
 
-Two facts, two unknowns; the results are stored in `flexring_calibrated.py` (written by
+Two facts, two unknowns; the load-deflection curve away from the reference load and the
+n = 2, 3 ring modes are then predictions (see the README for the measured trade-off: a
+stiffer belt makes the curve more linear but the patch much shorter than pressure x area).
+The results are stored in `flexring_calibrated.py` (written by
 `python -m jaxtyre.models.flexring_tyres`, which prints the residuals), and
 `tests/test_flexring.py` checks that the stored numbers still reproduce both facts.
 The calibration uses the default discretisation (100 segments, 5 blocks); $a$ and $EI$ are
@@ -73,7 +76,8 @@ def static_facts(p: FlexRingParams, load: float) -> dict:
 def targets(name: str) -> dict:
     tp = tyre(name, REFERENCE_LOADS[name])
     load = REFERENCE_LOADS[name]
-    return {"load_N": load, "deflection_m": load / vertical_stiffness(tp), "contact_length_m": 2 * float(tp.a_half)}
+    return {"load_N": load, "deflection_m": load / vertical_stiffness(tp), "stiffness_N_per_m": vertical_stiffness(tp),
+            "contact_length_m": 2 * float(tp.a_half)}
 
 
 def calibrate(name: str, start=(0.3, 3.0), iters: int = 8, verbose: bool = False) -> dict:
