@@ -310,13 +310,49 @@ def _add_sensitivity_args(p: argparse.ArgumentParser) -> None:
                    help="jacfwd through diffrax.ForwardMode (default) or jacrev with checkpointing")
 
 
+#: experiment options: name -> (type, help). An experiment takes the ones its `run.check_options` accepts.
+EXPERIMENT_OPTIONS = {
+    "population": (int, "paper-fit: CMA-ES population per model (default 64)"),
+    "generations": (int, "paper-fit: CMA-ES generations (default 40)"),
+    "refine_steps": (int, "paper-fit: gradient refinement steps (default 20)"),
+    "refine_starts": (int, "paper-fit: refinement starts (default 2)"),
+    "seed": (int, "paper-fit: random seed (default 0)"),
+    "fit_speeds": (str, "paper-fit: speeds (km/h) of the reference files fitted on, comma-separated, or 'all' "
+                        "(default 10,40; the other files are held out)"),
+    "models": (str, "paper-fit: comma list of rrt10, rrt8, rrt7 (default all); paper-quarter-car: of rrt10, rrt8"),
+    "reference": (str, "paper-fit: folder of the flexible ring reference set with index.csv (default data/flexring)"),
+    "fit": (str, "paper-quarter-car: a paper-fit output folder (fitted_MODEL.toml; default out/paper-fit if it "
+                 "has them, else a small fit is run first)"),
+    "speed": (float, "paper-quarter-car: speed over both obstacles, km/h (default 20)"),
+    "duration": (float, "paper-quarter-car: simulated time, s (default 1.0)"),
+}
+
+
 def cmd_experiment(a) -> int:
     from .experiments import EXPERIMENTS
 
     if a.name not in EXPERIMENTS:
         raise ValueError(f"experiment {a.name!r} is unknown: choose one of {', '.join(EXPERIMENTS)}")
+    fn = EXPERIMENTS[a.name]
+    given = {k: getattr(a, k) for k in EXPERIMENT_OPTIONS if getattr(a, k, None) is not None}
+    check = getattr(fn, "check_options", None)
+    if check is None:
+        if given:
+            raise ValueError(f"--{next(iter(given)).replace('_', '-')} does not apply to experiment {a.name} "
+                             f"(it takes no options)")
+        kw = {}
+    else:
+        kw = check(**given)  # every option checked before anything is written
+    if a.cpu_devices is None and getattr(fn, "shards_population", False):
+        from .fit import default_cpu_devices
+
+        n_cpu = default_cpu_devices()  # as `fit`: one JAX CPU device per core, unless already chosen
+        if n_cpu is not None:
+            import jax
+
+            jax.config.update("jax_num_cpu_devices", n_cpu)
     out = _prepare_out(a.out if a.out is not None else os.path.join("out", a.name))
-    summary = EXPERIMENTS[a.name](out)
+    summary = fn(out, **kw)
     verdict = summary.get("verdict")
     print(f"experiment {a.name}: {json.dumps(verdict) if verdict is not None else 'done'}; "
           f"wall {summary['wall_s']:.1f} s -> {out}")
@@ -324,8 +360,13 @@ def cmd_experiment(a) -> int:
 
 
 def _add_experiment_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", help="experiment name (e.g. paper-reduction)")
+    p.add_argument("name", help="experiment name: paper-reduction, rumble-strips, paper-fit, paper-quarter-car "
+                                "(descriptions in jaxtyre.experiments.DESCRIPTIONS)")
     p.add_argument("--out", default=None, help="output folder (default out/NAME)")
+    for name, (kind, text) in EXPERIMENT_OPTIONS.items():
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=kind, default=None, help=text)
+    p.add_argument("--cpu-devices", type=int, default=None,
+                   help="JAX CPU devices for the experiments that shard a population (default: one per core)")
 
 
 #: name -> (help, add-arguments function, run function). A new command adds one line.

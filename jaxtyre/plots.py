@@ -234,8 +234,9 @@ def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, t
 def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
     """A grid of overlaid traces: one row of panels per entry of `rows`, one panel per channel.
 
-    Each row is a dict: `title`, `t` (s), `channels` = [(ylabel, {label: values}), ...]
-    (the first label is the reference, drawn in black), optional `window` = (t0, t1) s.
+    Each row is a dict: `title` (or `titles`, one per channel), `t` (s), `channels` =
+    [(ylabel, {label: values}), ...] (the first label is the reference, drawn in black),
+    optional `window` = (t0, t1) s.
     """
     n = len(rows)
     m = max(len(r["channels"]) for r in rows)
@@ -254,7 +255,7 @@ def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
             a.tick_params(labelsize=7)
             if r.get("window") is not None:
                 a.set_xlim(*r["window"])
-            a.set_title(r["title"], fontsize=8)
+            a.set_title(r["titles"][j] if "titles" in r else r["title"], fontsize=7)
             if i == 0 and j == 0:
                 a.legend(fontsize=7, loc="best")
         for j in range(len(r["channels"]), m):

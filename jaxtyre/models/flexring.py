@@ -100,7 +100,7 @@ def _cross(a, b):
 
 
 def window(p: FlexRingParams, theta):
-    """Indices of the `window_segments(p)` segments centred on the bottom of the belt.
+    r"""Indices of the `window_segments(p)` segments centred on the bottom of the belt.
 
     Only these segments' blocks are checked for contact: the bottom node sits at the
     material angle $\varphi = \theta - \pi/2$; the window spans $\pm 60$ degrees about it.
@@ -190,7 +190,7 @@ def friction_coefficient(p: FlexRingParams, pressure, speed):
 
 
 def friction(p: FlexRingParams, f_n, x_b, v_b, x_old, dt):
-    """Implicit tread friction (seed 002 Eq. 2) for every block.
+    r"""Implicit tread friction (seed 002 Eq. 2) for every block.
 
     Returns the new tip positions and the tangential forces on the belt (N, + forward).
     Sliding: with $\mu = \mu_p (1 - b\,u/(u + v_c))$ the equation $\mu f_n + D u = |r|$
@@ -267,7 +267,7 @@ def _dot(a, b):
 
 
 def tyre_forces(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
-    """Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
+    r"""Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
 
     $J^\top\sigma$ and $\dot g = J\dot q$ written out by hand (five times faster than
     `jax.linearize` + `jax.linear_transpose` of `strains`, which `tyre_forces_autodiff` keeps

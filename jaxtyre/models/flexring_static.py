@@ -128,7 +128,7 @@ def _damping(p: FlexRingParams, road, q):
 
 
 def longest_step(p: FlexRingParams, road, q) -> tuple[float, float]:
-    """Longest stable velocity Verlet step (s) at `q`, and the fastest natural frequency (rad/s).
+    r"""Longest stable velocity Verlet step (s) at `q`, and the fastest natural frequency (rad/s).
 
     Per mode $i$ of the nodes linearised at `q` (contact included): $\omega_i\,\Delta t <
     2(\sqrt{1 + \zeta_i^2} - \zeta_i)$, the limit of the kick-drift-kick scheme with the

@@ -1,0 +1,182 @@
+"""The flexible ring reference model: independent facts it must reproduce.
+
+- hand-written forces = automatic differentiation of the strains (every term);
+- unloaded ring frequencies n = 0..3 = the analytic tensioned ring on an elastic foundation;
+- static load-deflection = the tyre's vertical stiffness; contact length vs pressure x area;
+- undamped and frictionless, the mechanical energy less the axle's work is conserved over
+  the cleat, to second order in the step;
+- implicit friction: stick below the limit, slide at mu f_n above it;
+- peak Fz converged in the segment count; the cleat's Fx lobes; smoother than a point contact.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxtyre  # noqa: F401
+from jaxtyre.flexring_scenario import build_flex, simulate_flex
+from jaxtyre.flexring_sim import make_flex_simulator
+from jaxtyre.models import flexring as fr
+from jaxtyre.models.flexring_params import vertical_stiffness
+from jaxtyre.models.flexring_static import ring_modes
+from jaxtyre.models.flexring_tyres import flexring_tyre, static_facts
+from jaxtyre.scenario import Scenario
+from jaxtyre.tyres import REFERENCE_LOADS, TYRE_NAMES, tyre
+
+
+@pytest.fixture(scope="module")
+def cleat():
+    """The default flexring cleat pass (frey_ps2, 10 km/h, 5778 N, 100 segments)."""
+    cols, summary, b = simulate_flex(Scenario(model="flexring"))
+    return cols, summary, b
+
+
+def test_hand_written_forces_equal_autodiff(cleat):
+    _, _, b = cleat
+    p, road = b["params"], b["road"]
+    i = int(np.argmax(b["states"][:, fr.RIM_X] > 0.0))  # a state with the cleat under the tyre
+    q = jnp.asarray(b["states"][i])
+    qd = jax.random.normal(jax.random.PRNGKey(1), q.shape)
+    tips = fr.strains(p, road, q).x_tip + 1e-4 * jax.random.normal(jax.random.PRNGKey(2), (p.n_seg, p.n_blocks))
+    a = fr.tyre_forces(p, road, q, qd, tips, 5e-5)
+    ref = fr.tyre_forces_autodiff(p, road, q, qd, tips, 5e-5)
+    scale = float(jnp.max(jnp.abs(ref.Q)))
+    assert float(jnp.max(jnp.abs(a.Q - ref.Q))) < 1e-9 * scale
+    np.testing.assert_allclose(np.asarray(a.x_tip), np.asarray(ref.x_tip), atol=1e-12)
+    assert float(jnp.sum(ref.f_n)) > 1000.0  # the contact is really in it
+
+
+@pytest.mark.parametrize("name", ["frey_ps2", "tno_205_60r15"])
+def test_ring_frequencies_match_the_analytic_ring(name):
+    modes = ring_modes(flexring_tyre(name), n_max=3)
+    assert [m["n"] for m in modes] == [0, 1, 2, 3]
+    for m in modes:
+        assert abs(m["discrete_hz"] / m["analytic_hz"] - 1.0) < 0.02, m
+        assert abs(m["discrete_hz"] / m["analytic_hz"] - 1.0) < 1e-3, m  # in fact much closer
+
+
+def test_n0_and_n1_match_the_rigid_ring():
+    from jaxtyre.models.flexring_params import target_frequencies
+
+    tp = tyre("frey_ps2", REFERENCE_LOADS["frey_ps2"])
+    t = target_frequencies(tp)
+    modes = ring_modes(flexring_tyre("frey_ps2"), n_max=1)
+    assert abs(modes[0]["discrete_hz"] / t["n0_rotation_hz"] - 1) < 1e-3
+    assert abs(modes[1]["discrete_hz"] / t["n1_translation_hz"] - 1) < 1e-3
+
+
+@pytest.mark.parametrize("name", TYRE_NAMES)
+def test_static_stiffness_matches_the_tyre(name):
+    """Calibrated at the reference load; within 3 % over +-10 % of it; progressive beyond
+    (a ring's contact patch grows with the deflection), by at most 15 % at half / 1.5 x the load."""
+    load = REFERENCE_LOADS[name]
+    kv = vertical_stiffness(tyre(name, load))
+    p = flexring_tyre(name)
+    k = {s: static_facts(p, s * load)["stiffness_N_per_m"] for s in (0.5, 0.9, 1.0, 1.1, 1.5)}
+    assert abs(k[1.0] / kv - 1.0) < 1e-4
+    assert abs(k[0.9] / kv - 1.0) < 0.03 and abs(k[1.1] / kv - 1.0) < 0.03, k
+    assert k[0.5] < k[0.9] < k[1.0] < k[1.1] < k[1.5]  # progressive
+    assert 0.85 < k[0.5] / kv and k[1.5] / kv < 1.15
+
+
+def test_contact_length_against_pressure_area():
+    """Calibrated to the pressure-area rule at 5778 N; at other loads the rule (length
+    proportional to load) and the ring (length ~ sqrt of the deflection) part."""
+    p = flexring_tyre("frey_ps2")
+    for load, tol in ((5778.0, 1e-3), (4000.0, 0.15), (7000.0, 0.15)):
+        estimate = 2 * float(tyre("frey_ps2", load).a_half)
+        length = static_facts(p, load)["contact_length_m"]
+        assert abs(length / estimate - 1.0) < tol, (load, length, estimate)
+    assert abs(2 * float(tyre("frey_ps2", 5778.0).a_half) - 0.158) < 0.001
+
+
+def test_energy_is_conserved_undamped_frictionless(cleat):
+    _, _, b = cleat
+    p = b["params"].undamped(friction=False)
+    drift = []
+    for factor in (1.0, 0.5):
+        sim = make_flex_simulator(p, b["rig"], 0.5, 2000.0, b["sim"].dt * factor)
+        outs, _ = jax.jit(sim)(p, b["road"], b["q0"], b["qd0"])
+        e = np.asarray(outs.energy)
+        fz = np.asarray(outs.Fz)
+        assert fz.max() > 6500.0  # it did hit the cleat
+        drift.append(np.max(np.abs(e - e[0])))
+    # energy exchanged during the impact: the work of the extra vertical force over the
+    # extra deflection is of order (Fz_max - Fz0) x 10 mm ~ 10 J
+    assert drift[0] < 0.05
+    assert drift[1] < drift[0] / 3.0  # second order in the step: 4x (measured 3.96x)
+
+
+def test_friction_sticks_below_the_limit_and_slides_at_it():
+    p = flexring_tyre("frey_ps2")
+    f_n = jnp.array([100.0, 100.0, 0.0])
+    x_b = jnp.array([0.0, 0.0, 0.3])
+    v_b = jnp.zeros(3)
+    dt = 1e-4
+    c = p.kt_block
+    small = 0.5 * float(fr.friction_coefficient(p, 100.0 / p.block_area, 0.0)) * 100.0 / c
+    x_old = jnp.array([small, 1.0, 0.1])  # sheared half the limit / far beyond it / no contact
+    x_new, f_t = fr.friction(p, f_n, x_b, v_b, x_old, dt)
+    assert float(x_new[0]) == pytest.approx(small)  # stuck: the tip stays
+    assert float(f_t[0]) == pytest.approx(c * small)
+    vel = (float(x_new[1]) - 1.0) / dt
+    assert vel < 0  # slides back toward the base
+    mu = float(fr.friction_coefficient(p, 100.0 / p.block_area, abs(vel)))
+    assert float(f_t[1]) == pytest.approx(mu * 100.0, rel=1e-9)  # sliding force = mu(p, v) f_n
+    assert float(x_new[2]) == 0.3 and float(f_t[2]) == 0.0
+
+
+def test_cleat_pass_lobes_and_outputs(cleat):
+    cols, summary, _ = cleat
+    f = summary["features"]
+    assert summary["segments"] == 100 and summary["ok"]
+    assert f["Fz_static_N"] == pytest.approx(5778.0, rel=1e-6)
+    assert f["Fz_rise_pct"] > 10.0
+    assert f["Fx_min_N"] < -300.0 and f["Fx_max_N"] > 300.0
+    t = cols["t_s"]
+    fx = cols["Fx_N"]
+    impact = (t > 0.18) & (t < 0.32)
+    i_min = np.argmin(np.where(impact, fx, np.inf))
+    i_max = np.argmax(np.where(impact, fx, -np.inf))
+    assert t[i_min] < t[i_max]  # the negative lobe first
+    assert summary["compile_s"] > 0 and summary["run_s"] > 0
+
+
+def test_smoother_than_a_point_contact(cleat):
+    """A point follower on the raw profile (the rigid ring without its cams) jumps at the
+    cleat's edges; the flexible belt spreads the 19 mm cleat over its ~100 mm patch."""
+    from jaxtyre.road.envelope import EffectiveRoad
+    from jaxtyre.scenario import build
+
+    cols, _, _ = cleat
+    rb = build(Scenario(model="rrt10"))
+    prof = rb.profile
+    z = np.asarray(prof.z)
+    slope = np.gradient(z, prof.dx)
+    point = EffectiveRoad(prof.x0, prof.dx, jnp.asarray(z), jnp.asarray(slope), jnp.asarray(slope))
+    tr = rb.run(rb.params, rb.qc, point)
+    fz_point = np.asarray(tr.Fz)
+
+    def roughness(fz):
+        return np.max(np.abs(np.diff(fz)))  # largest change between 0.5 ms samples
+
+    assert roughness(cols["Fz_N"]) < 0.5 * roughness(fz_point)
+
+
+def test_peak_force_converges_in_the_segment_count(cleat):
+    _, s100, _ = cleat
+    _, s200, _ = simulate_flex(Scenario(model="flexring", segments=200))
+    a, b = s100["features"]["Fz_max_N"], s200["features"]["Fz_max_N"]
+    assert abs(b / a - 1.0) < 0.02
+
+
+def test_bad_discretisation_is_rejected():
+    with pytest.raises(ValueError, match="--segments = 20"):
+        flexring_tyre("frey_ps2", n_seg=20)
+    with pytest.raises(ValueError, match="built-in tyre"):
+        build_flex(Scenario(model="flexring", tyre="no_such_file.toml"))
