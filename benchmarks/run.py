@@ -66,7 +66,7 @@ SCIPY_METHODS = ("RK45", "LSODA", "BDF")
 SCIPY_RTOL, SCIPY_ATOL = 1e-6, 1e-9  # atol = 1e-3 rtol, as solver_choice.ATOL_OVER_RTOL
 SCALING_POPS = (64, 256, 1024, 2048, 4096, 8192)
 SPREAD_POPULATION = 1024
-TARGETS = {"ratio_vs_scipy": 1000.0, "peak_force_rel_err": 0.005, "fit_wall_s": 60.0,
+TARGETS = {"ratio_vs_scipy": 1000.0, "peak_force_rel_err": 0.005, "fit_wall_s": 60.0, "flexring_rtf": 1.0,
            "cli_cold_compile_s": 20.0, "cli_warm_first_sim_s": 5.0}
 
 
@@ -522,6 +522,34 @@ def worker_fit(a):
             "devices": s["devices"], "jax_devices": len(jax.devices()), "peak_rss_mb": rss_mb()}
 
 
+def worker_flexring(a):
+    """The 100-segment flexible ring cleat pass (frey_ps2, 10 km/h, 5778 N, 0.5 s): run time / simulated time."""
+    import jax
+
+    import jaxtyre  # noqa: F401
+    from jaxtyre.flexring_scenario import build_flex
+    from jaxtyre.scenario import Scenario
+
+    out = {}
+    for n_seg in (100, 200):
+        scn = Scenario(model="flexring", segments=n_seg)
+        t0 = time.perf_counter()
+        b = build_flex(scn)
+        t1 = time.perf_counter()
+        args = (b["params"], b["road"], b["q0"], b["qd0"])
+        compiled = b["run"].lower(*args).compile()
+        t2 = time.perf_counter()
+        runs = []
+        for _ in range(3):
+            t = time.perf_counter()
+            jax.block_until_ready(compiled(*args))
+            runs.append(time.perf_counter() - t)
+        out[str(n_seg)] = {"build_s": t1 - t0, "compile_s": t2 - t1, "run_s": runs, "rtf": min(runs) / scn.duration,
+                           "dt_s": b["sim"].dt, "steps": b["sim"].steps_per_sample * round(scn.duration * scn.sample_rate),
+                           "us_per_step": 1e6 * min(runs) / (b["sim"].steps_per_sample * round(scn.duration * scn.sample_rate))}
+    return out
+
+
 def run_worker(kind, extra, n_devices=None, pin_one_core=False, timeout=None):
     """Run this script as a worker in a fresh process; returns its JSON (last stdout line).
 
@@ -643,7 +671,8 @@ def main():
     ap.add_argument("--scaling-no-pinned", action="store_true",
                     help="skip the scaling run of 1 device pinned to one core")
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
-    ap.add_argument("--worker", choices=("scaling", "fit", "profile"), help=argparse.SUPPRESS)
+    ap.add_argument("--worker", choices=("scaling", "fit", "profile", "flexring"), help=argparse.SUPPRESS)
+    ap.add_argument("--skip-flexring", action="store_true", help="skip the flexible ring real-time factor")
     ap.add_argument("--pin-one-core", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--skip-all-cores", action="store_true",
                     help="skip the extra throughput run with one XLA device per core (a subprocess)")
@@ -654,7 +683,8 @@ def main():
         if a.pin_one_core:  # before JAX starts its thread pools (threads inherit the affinity)
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         _set_devices(a.cpu_devices)
-        res = {"scaling": worker_scaling, "fit": worker_fit, "profile": worker_profile}[a.worker](a)
+        res = {"scaling": worker_scaling, "fit": worker_fit, "profile": worker_profile,
+               "flexring": worker_flexring}[a.worker](a)
         print(json.dumps(res))
         return res
 
@@ -796,6 +826,14 @@ def main():
               f"{fit['refine_stopped_at']}); peak RSS {fit['peak_rss_mb']:.0f} MB; other jobs "
               f"{fit['cpu'].get('other_jobs_cores', float('nan')):.2f} cores", flush=True)
 
+    # ---- flexible ring ---------------------------------------------------------------------
+    flex = None
+    if not a.skip_flexring:
+        flex = run_worker("flexring", [])
+        print(f"flexring cleat pass, 0.5 s: 100 segments {flex['100']['run_s'][0]:.3f}/{min(flex['100']['run_s']):.3f} s "
+              f"(rtf {flex['100']['rtf']:.2f}, {flex['100']['us_per_step']:.1f} us/step, compile {flex['100']['compile_s']:.1f} s); "
+              f"200 segments rtf {flex['200']['rtf']:.2f}", flush=True)
+
     # ---- scaling ---------------------------------------------------------------------------
     scaling = None
     if a.scaling:
@@ -824,7 +862,8 @@ def main():
         "scipy_peak_force_rel_err": methods[best]["peak_force_rel_err"],
         "fit_wall_s": fit["fit_wall_s"] if fit else None,
         "fit_peak_rss_mb": fit["peak_rss_mb"] if fit else None,
-        "flexring_rtf": 0.0,  # the flexible-ring model does not exist yet
+        "flexring_rtf": flex["100"]["rtf"] if flex else None,  # run time / simulated time, 100 segments
+        "flexring": flex,
         "rrt10_population_rtf": jx["sims_per_s"] * scn.duration,  # simulated s per wall s, whole population
         "compile_s": jx["compile_s"],
         "devices": jx["devices"],
@@ -883,7 +922,8 @@ def main():
                                                     f"target <= {TARGETS['peak_force_rel_err']:g}"),
         ("fit_wall_s", g(fit and fit["fit_wall_s"], "{:.1f}"), f"target <= {TARGETS['fit_wall_s']:g}"),
         ("fit_peak_rss_mb", g(fit and fit["peak_rss_mb"], "{:.0f}"), ""),
-        ("flexring_rtf", "0", "model does not exist yet"),
+        ("flexring_rtf", g(flex and flex["100"]["rtf"], "{:.2f}"), f"target <= {TARGETS['flexring_rtf']:g} (aim 0.1); "
+                                                                   f"200 segments {g(flex and flex['200']['rtf'], '{:.2f}')}"),
         ("compile_s", g(jx["compile_s"], "{:.1f}"), f"vmapped population {a.population}, no persistent cache"),
         ("cli cold compile_s", g(cli and cli["calls"][0]["compile_s"], "{:.1f}"), f"target <= {TARGETS['cli_cold_compile_s']:g}"),
         ("cli warm to first sim (s)", g(cli and cli["calls"][1]["to_first_simulation_s"], "{:.1f}"),
