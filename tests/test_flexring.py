@@ -180,3 +180,42 @@ def test_bad_discretisation_is_rejected():
         flexring_tyre("frey_ps2", n_seg=20)
     with pytest.raises(ValueError, match="built-in tyre"):
         build_flex(Scenario(model="flexring", tyre="no_such_file.toml"))
+
+
+def test_simulate_command_writes_the_flexring_outputs(tmp_path):
+    import json
+    import os
+
+    from test_cli import PNG_SIGNATURE, cli, read_trace
+
+    out = tmp_path / "flex"
+    rc, stdout, err = cli("simulate", "--model", "flexring", "--duration", "0.3", "--t-obstacle", "0.15",
+                          "--out", out)
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("segments", "compile_s", "run_s"):
+        assert key in s
+    assert s["segments"] == 100 and s["ok"]
+    header, cols = read_trace(out)
+    assert header[:4] == ["t_s", "x_m", "Fx_N", "Fz_N"]
+    assert np.all(np.isfinite(cols["Fz_N"])) and cols["Fz_N"].max() > 6000.0
+    for png in ("trace.png", "belt.png"):
+        assert (out / png).read_bytes()[:8] == PNG_SIGNATURE
+    assert not [f for f in os.listdir(out) if f.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("--segments", "20"), "--segments = 20"),
+    (("--segments", "400"), "--segments = 400"),
+    (("--blocks", "0"), "--blocks = 0"),
+    (("--dt", "1e-3"), "--dt = 0.001"),
+    (("--params", "x.toml"), "--params"),
+])
+def test_simulate_flexring_bad_input(tmp_path, args, needle):
+    from test_cli import cli
+
+    out = tmp_path / "bad"
+    rc, _, err = cli("simulate", "--model", "flexring", *args, "--out", out)
+    assert rc == 2
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()
