@@ -154,6 +154,9 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
                    with_forces: bool = False, with_exact: bool = False) -> Callable:
     """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None).
 
+    The free parameters `u` replace those of each test's own built tyre (so tests at
+    different loads keep their load-dependent parameters); `base` is not used for that.
+
     `forward_mode`: differentiate it with `jax.jvp` / `jax.jacfwd` (the refinement does).
     `with_exact` (with `smooth_tau`): `f(u) -> (smooth loss, exact loss)`, both from the
     same simulation (the refinement gets the exact loss of every iterate for free).
@@ -168,9 +171,11 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
         return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
 
     def f(u):
-        p = space.to_params(u, base)
         total, total_exact, ok, forces = 0.0, 0.0, True, []
         for t in tests:
+            # the free parameters on each test's own tyre: the load-dependent ones (contact
+            # half length, cam spacing, tread mass, ...) stay those of the test's load
+            p = space.to_params(u, t.built.params)
             fx, fz, ok_t = t.forces(p, forward_mode)
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             if with_exact:  # no tangents needed through the exact loss

@@ -183,3 +183,24 @@ def test_two_cpu_devices_give_the_same_fit(measured, tmp_path):
     for name, v in results[0]["fitted"].items():
         assert results[1]["fitted"][name] == pytest.approx(v, rel=1e-9), name
     assert results[1]["loss_final"] == pytest.approx(results[0]["loss_final"], rel=1e-9)
+
+
+def test_tests_at_two_loads_keep_their_own_load_dependent_parameters(tmp_path):
+    """Each test's free parameters go onto its own tyre: traces made by frey_ps2 itself at
+    4000 and 5778 N give zero loss at the start (the contact half length, cam spacing and
+    tread mass differ between the two loads)."""
+    kw = {k: v for k, v in SHORT.items() if k not in ("load", "duration")}
+    paths = []
+    for load in (5778.0, 4000.0):
+        cols, _, _ = simulate(Scenario(load=load, duration=SHORT["duration"], **kw))
+        path = tmp_path / f"t{load:g}.csv"
+        np.savetxt(path, np.column_stack([cols["t_s"], cols["Fx_N"], cols["Fz_N"]]), delimiter=",",
+                   header="t_s,Fx_N,Fz_N", comments="")
+        paths.append(f"{path}@load={load:g}")
+    opts = FitOptions(measured=tuple(paths), scenario=Scenario(**kw))
+    tests = build_tests(opts)
+    base = tests[0].built.params
+    assert float(tests[1].built.params.a_half) < 0.8 * float(base.a_half)
+    space = Space.make(base, ("k_x", "k_z"))
+    f = jax.jit(make_objective(tests, space, base, "both"))
+    assert float(f(space.from_params(base))) < 1e-12
