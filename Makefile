@@ -16,11 +16,18 @@ $(STAMP): requirements.lock pyproject.toml
 	$(BIN)/pip install -q --disable-pip-version-check --no-deps -e .
 	touch $(STAMP)
 
-# The main job: identify RRT10 on the bundled synthetic cleat test (data/make_synthetic.py).
+# The main job: identify RRT10 against the flexible ring reference cleat set (data/flexring,
+# made by data/make_flexring_reference.py): 3 speeds x 2 loads, one fit.
+REF = data/flexring
 demo: install
-	$(BIN)/jaxtyre fit --measured data/synthetic_cleat_10kmh.csv --model rrt10 --tyre frey_ps2 \
-	    --rig fixed-axle --road cleat --speed 10 --load 5778 \
-	    --population 256 --generations 40 --refine-steps 100 --seed 0 --out out/demo
+	$(BIN)/jaxtyre fit --model rrt10 --tyre frey_ps2 --rig fixed-axle --road cleat \
+	    --measured $(REF)/cleat_10kmh_5778N.csv@speed=10,load=5778 \
+	    --measured $(REF)/cleat_20kmh_5778N.csv@speed=20,load=5778 \
+	    --measured $(REF)/cleat_40kmh_5778N.csv@speed=40,load=5778 \
+	    --measured $(REF)/cleat_10kmh_4000N.csv@speed=10,load=4000 \
+	    --measured $(REF)/cleat_20kmh_4000N.csv@speed=20,load=4000 \
+	    --measured $(REF)/cleat_40kmh_4000N.csv@speed=40,load=4000 \
+	    --population 128 --generations 40 --refine-steps 100 --seed 0 --out out/demo
 	@echo "wrote out/demo/fitted.toml, history.csv, summary.json, fit.png"
 
 test: install

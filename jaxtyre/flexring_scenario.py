@@ -20,7 +20,8 @@ from .flexring_sim import RigSpec, make_flex_simulator, rolling_start, stable_st
 from .models.flexring import ContactRoad
 from .models.flexring_static import contact_length, longest_step, static_solve
 from .models.flexring_tyres import flexring_tyre
-from .scenario import MAX_STEPS, Scenario, _positive, build_road, load_tyre, trace_columns, trace_features
+from .scenario import (MAX_STEPS, Scenario, _positive, build_road, check_common, load_tyre, trace_columns,
+                       trace_features)
 from .simulate import sample_times
 from .tyres import TYRE_NAMES
 
@@ -39,18 +40,11 @@ def contact_road(profile, footprint: float) -> ContactRoad:
 
 def build_flex(scn: Scenario):
     """Validate and build a flexible ring scenario: returns a dict of everything `run` needs."""
-    if scn.rig not in ("fixed-axle", "quarter-car"):
-        raise ValueError(f"--rig {scn.rig!r} is unknown: choose one of fixed-axle, quarter-car")
+    check_common(scn)
     if scn.tyre not in TYRE_NAMES:
         raise ValueError(f"--model flexring needs a built-in tyre ({', '.join(TYRE_NAMES)}), not --tyre {scn.tyre!r}")
     if scn.params_file is not None:
         raise ValueError("--params applies to the rigid ring models; --model flexring is built from the tyre's data")
-    _positive("speed", scn.speed_kmh, allow_zero=True)
-    _positive("load", scn.load)
-    _positive("duration", scn.duration)
-    _positive("sample-rate", scn.sample_rate)
-    if scn.duration > 60:
-        raise ValueError(f"--duration = {scn.duration:g} s must be <= 60 s")
     tp, qc = load_tyre(scn.tyre, scn.load, None, rig=scn.rig)
     p = flexring_tyre(scn.tyre, scn.segments, scn.blocks)
     n_samples = int(round(scn.duration * scn.sample_rate)) + 1

@@ -241,10 +241,8 @@ class Built:
     t_start: float  # s, the integration starts here (the wheel rests until then)
 
 
-def build(scn: Scenario) -> Built:
-    """Validate a scenario and build everything a simulation needs (not yet compiled)."""
-    if scn.model not in MODELS:
-        raise ValueError(f"--model {scn.model!r} is unknown here: choose one of {', '.join(MODELS)}")
+def check_common(scn: Scenario) -> None:
+    """The checks every model shares: rig name, speed, load, duration, sample rate."""
     if scn.rig not in RIG_NAMES:
         raise ValueError(f"--rig {scn.rig!r} is unknown: choose one of {', '.join(RIG_NAMES)}")
     _positive("speed", scn.speed_kmh, allow_zero=True)
@@ -253,6 +251,13 @@ def build(scn: Scenario) -> Built:
     _positive("sample-rate", scn.sample_rate)
     if scn.duration > 60:
         raise ValueError(f"--duration = {scn.duration:g} s must be <= 60 s")
+
+
+def build(scn: Scenario) -> Built:
+    """Validate a scenario and build everything a simulation needs (not yet compiled)."""
+    if scn.model not in MODELS:
+        raise ValueError(f"--model {scn.model!r} is unknown here: choose one of {', '.join(MODELS)}")
+    check_common(scn)
     p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
     if scn.rig == "quarter-car" and qc is None:
         raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, k_susp, c_susp, m_unsprung in --params")
