@@ -177,8 +177,8 @@ def split(rows: list[dict], fit_speeds: tuple) -> tuple[list[dict], list[dict]]:
 
 
 def order_for_fit(rows: list[dict]) -> list[dict]:
-    """Files at `BASE_LOAD_N` first: `run_fit` sets the free parameters on its first test's tyre
-    parameters for every test, so the first test's load decides the load-dependent ones there."""
+    """Files at `BASE_LOAD_N` first: `run_fit` writes `fitted.toml` on its first test's tyre, so
+    the fitted files carry frey_ps2's load-dependent parameters at the reference load."""
     return sorted(rows, key=lambda r: (abs(r["load_N"] - BASE_LOAD_N) > 1e-9, r["load_N"], r["speed_kmh"]))
 
 
@@ -385,8 +385,8 @@ def summary_dict(c: dict) -> dict:
             "nrmse": "RMS(fitted - reference) / peak-to-peak(reference) over the whole 0.5 s trace",
             "evaluation": "the fitted couplings on frey_ps2 at each file's own load (contact length, cam shift, "
                           "tread mass of that load)",
-            "fit_loss": "run_fit's exact loss (both: peaks + trace) summed over the fitted files; run_fit puts the "
-                        f"free parameters on its first file's tyre ({BASE_LOAD_N:g} N) for all its files",
+            "fit_loss": "run_fit's exact loss (both: peaks + trace) summed over the fitted files, each file's "
+                        "free parameters on the tyre at that file's own load",
         },
         "models": {m: {"free": r["fit"]["summary"]["free"], "removed": list(MODELS[m].removed),
                        "loss_start": r["fit"]["summary"]["loss_initial"],
