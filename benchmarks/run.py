@@ -647,7 +647,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--population", type=int, default=2048)
     ap.add_argument("--cpu-devices", type=int, default=None,
-                    help="split the CPU into N XLA devices (default: what JAX gives, XLA_FLAGS respected)")
+                    help="split the CPU into N XLA devices (default: one per core, as `jaxtyre fit`; XLA_FLAGS respected)")
     ap.add_argument("--repeats", type=int, default=2, help="timed calls after compile (best is kept)")
     ap.add_argument("--scipy-runs", type=int, default=3, help="timed scipy simulations (median)")
     ap.add_argument("--scipy-methods", nargs="+", default=list(SCIPY_METHODS))
@@ -702,8 +702,10 @@ def main():
     t_start, run_meter = time.perf_counter(), CpuMeter()
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     import jaxtyre  # noqa: F401  (float64)
+    from jaxtyre.fit import default_cpu_devices
 
-    _set_devices(a.cpu_devices)
+    # the production path: as `jaxtyre fit`, one XLA CPU device per core unless chosen
+    _set_devices(a.cpu_devices if a.cpu_devices else default_cpu_devices())
     import jax
     import numpy as np
 
@@ -896,6 +898,7 @@ def main():
         "ratio_vs_scipy_ge_1000_and_err_le_0.005": bool(ratio >= TARGETS["ratio_vs_scipy"]
                                                          and err_jax <= TARGETS["peak_force_rel_err"]),
         "fit_wall_s_le_60": None if fit is None else bool(fit["fit_wall_s"] <= TARGETS["fit_wall_s"]),
+        "flexring_rtf_le_1": None if flex is None else bool(flex["100"]["rtf"] <= TARGETS["flexring_rtf"]),
         "cli_cold_compile_le_20s": None if cli is None else bool(cli["calls"][0]["compile_s"] <= TARGETS["cli_cold_compile_s"]),
         "cli_warm_first_sim_le_5s": None if cli is None else bool(cli["calls"][1]["to_first_simulation_s"] <= TARGETS["cli_warm_first_sim_s"]),
     }
