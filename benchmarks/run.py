@@ -768,11 +768,11 @@ def main():
           f"dispatch floor {sp.dispatch_floor_us:.0f} us; jit per parameter set "
           f"{np.median(sp.compile_s):.2f} s, not timed)", flush=True)
 
-    # ---- the same 1-device path in fresh processes: how much it varies from process to process ----
+    # ---- the same path (same device count) in fresh processes: how much it varies ----------------
     spread = None
     if a.spread_runs > 0:
         n_sp = min(a.population, SPREAD_POPULATION)
-        extra = ["--pops", str(n_sp), "--repeats", "1"] + (["--cpu-devices", str(a.cpu_devices)] if a.cpu_devices else [])
+        extra = ["--pops", str(n_sp), "--repeats", "1", "--cpu-devices", str(len(jax.devices()))]
         rows = [run_worker("scaling", extra)["rows"][0] for _ in range(a.spread_runs)]
         v = [r["sims_per_s"] for r in rows]
         spread = {"population": n_sp, "sims_per_s": v, "min": min(v), "median": float(np.median(v)), "max": max(v),
@@ -869,7 +869,7 @@ def main():
         "rrt10_population_rtf": jx["sims_per_s"] * scn.duration,  # simulated s per wall s, whole population
         "compile_s": jx["compile_s"],
         "devices": jx["devices"],
-        "process_spread": spread,  # the headline path re-measured in fresh processes
+        "process_spread": spread,  # the headline path (same devices) re-measured in fresh processes
         "all_cores": allc,  # the same population with one XLA CPU device per core (subprocess)
         "population": a.population,
         "cpu_count": meta["machine"]["cpu_count"],
