@@ -216,16 +216,19 @@ def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, t
             ax.plot(tips[:, 0], tips[:, 1], ".", ms=1.5)
             if q is q_impact or zoom is False:
                 sel = np.abs(x_road - c[0]) < 0.5
-                ax.plot(x_road[sel] - c[0], z_road[sel] - c[1], "k-", lw=1.0,
+                ax.plot(x_road[sel] - c[0], z_road[sel] - c[1], "k-", lw=1.6,
                         label="road (impact)" if q is q_impact else None)
-        ax.set_aspect("equal")
         ax.set_xlabel("x - x_rim [m]")
         ax.set_ylabel("z - z_rim [m]")
         if zoom:
-            r = p.r_free
-            ax.set_xlim(-0.18, 0.18)
-            ax.set_ylim(-r - 0.02, -r + 0.06)
-            ax.legend(fontsize=8, loc="upper right")
+            qi = np.asarray(q_impact)
+            level = float(np.interp(qi[RIM_X], x_road, z_road)) - qi[RIM_Z]  # flat road under the rim
+            ax.set_xlim(-0.13, 0.13)
+            ax.set_ylim(level - 0.004, level + 0.03)
+            ax.legend(fontsize=8, loc="upper center", ncol=3)
+            ax.set_title("contact region, vertical scale x4; dots: tread block tips", fontsize=9)
+        else:
+            ax.set_aspect("equal")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     save(fig, path)
