@@ -106,8 +106,8 @@ def test_energy_is_conserved_undamped_frictionless(cleat):
         fz = np.asarray(outs.Fz)
         assert fz.max() > 6500.0  # it did hit the cleat
         drift.append(np.max(np.abs(e - e[0])))
-    # energy exchanged during the impact: the work of the extra vertical force over the
-    # extra deflection is of order (Fz_max - Fz0) x 10 mm ~ 10 J
+    # the potential energy swings by 36 J over the pass (belt entering and leaving the patch,
+    # the cleat): 0.05 J is 1.4e-3 of it (measured 3.8 mJ)
     assert drift[0] < 0.05
     assert drift[1] < drift[0] / 3.0  # second order in the step: 4x (measured 3.96x)
 
