@@ -522,6 +522,23 @@ def worker_fit(a):
             "devices": s["devices"], "jax_devices": len(jax.devices()), "peak_rss_mb": rss_mb()}
 
 
+def worker_float32(a):
+    """The headline population in float32 (JAXTYRE_FLOAT32=1 set by the caller): speed and member 0's peaks."""
+    import jax
+    import numpy as np
+
+    import jaxtyre  # noqa: F401
+    from jaxtyre.scenario import Scenario, build
+
+    assert not jax.config.jax_enable_x64, "run with JAXTYRE_FLOAT32=1"
+    b = build(Scenario())
+    jx, tr = jax_throughput(b, a.population, a.repeats)
+    f0 = peak_features(np.asarray(tr.Fz)[0], np.asarray(tr.Fx)[0])
+    return {"sims_per_s": jx["sims_per_s"], "compile_s": jx["compile_s"], "devices": jx["devices"],
+            "ok_fraction": jx["ok_fraction"], "peaks_member0": [float(v) for v in f0],
+            "dtype": str(np.asarray(tr.Fz).dtype)}
+
+
 def worker_flexring(a):
     """The 100-segment flexible ring cleat pass (frey_ps2, 10 km/h, 5778 N, 0.5 s): run time / simulated time."""
     import jax
@@ -550,13 +567,14 @@ def worker_flexring(a):
     return out
 
 
-def run_worker(kind, extra, n_devices=None, pin_one_core=False, timeout=None):
+def run_worker(kind, extra, n_devices=None, pin_one_core=False, timeout=None, env_extra=None):
     """Run this script as a worker in a fresh process; returns its JSON (last stdout line).
 
     `n_devices`: XLA CPU devices (XLA_FLAGS); `pin_one_core`: the worker binds itself to one
     core before JAX starts.
     """
     env = dict(os.environ)
+    env.update(env_extra or {})
     if n_devices:
         env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n_devices}").strip()
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", kind] + extra
@@ -671,7 +689,8 @@ def main():
     ap.add_argument("--scaling-no-pinned", action="store_true",
                     help="skip the scaling run of 1 device pinned to one core")
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
-    ap.add_argument("--worker", choices=("scaling", "fit", "profile", "flexring"), help=argparse.SUPPRESS)
+    ap.add_argument("--worker", choices=("scaling", "fit", "profile", "flexring", "float32"), help=argparse.SUPPRESS)
+    ap.add_argument("--skip-float32", action="store_true", help="skip the float32 comparison")
     ap.add_argument("--skip-flexring", action="store_true", help="skip the flexible ring real-time factor")
     ap.add_argument("--pin-one-core", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--skip-all-cores", action="store_true",
@@ -684,7 +703,7 @@ def main():
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         _set_devices(a.cpu_devices)
         res = {"scaling": worker_scaling, "fit": worker_fit, "profile": worker_profile,
-               "flexring": worker_flexring}[a.worker](a)
+               "flexring": worker_flexring, "float32": worker_float32}[a.worker](a)
         print(json.dumps(res))
         return res
 
@@ -828,6 +847,16 @@ def main():
               f"{fit['refine_stopped_at']}); peak RSS {fit['peak_rss_mb']:.0f} MB; other jobs "
               f"{fit['cpu'].get('other_jobs_cores', float('nan')):.2f} cores", flush=True)
 
+    # ---- float32: what it would buy, side by side --------------------------------------------
+    f32 = None
+    if not a.skip_float32:
+        f32 = run_worker("float32", ["--population", str(a.population), "--repeats", str(a.repeats),
+                                     "--cpu-devices", str(len(jax.devices()))], env_extra={"JAXTYRE_FLOAT32": "1"})
+        f32["peak_force_rel_err"] = peak_err(np.asarray(f32["peaks_member0"]), f_ref)
+        f32["speedup_vs_float64"] = f32["sims_per_s"] / jx["sims_per_s"]
+        print(f"float32 (same population and devices): {f32['sims_per_s']:.1f} sims/s ({f32['speedup_vs_float64']:.2f}x "
+              f"float64), peak error {f32['peak_force_rel_err']:.2e}, ok {f32['ok_fraction']:.1%}", flush=True)
+
     # ---- flexible ring ---------------------------------------------------------------------
     flex = None
     if not a.skip_flexring:
@@ -866,6 +895,7 @@ def main():
         "fit_peak_rss_mb": fit["peak_rss_mb"] if fit else None,
         "flexring_rtf": flex["100"]["rtf"] if flex else None,  # run time / simulated time, 100 segments
         "flexring": flex,
+        "float32": f32,
         "rrt10_population_rtf": jx["sims_per_s"] * scn.duration,  # simulated s per wall s, whole population
         "compile_s": jx["compile_s"],
         "devices": jx["devices"],
@@ -927,6 +957,9 @@ def main():
         ("fit_peak_rss_mb", g(fit and fit["peak_rss_mb"], "{:.0f}"), ""),
         ("flexring_rtf", g(flex and flex["100"]["rtf"], "{:.2f}"), f"target <= {TARGETS['flexring_rtf']:g} (aim 0.1); "
                                                                    f"200 segments {g(flex and flex['200']['rtf'], '{:.2f}')}"),
+        ("float32 sims/s", g(f32 and f32["sims_per_s"], "{:.1f}"),
+         "" if f32 is None else f"{f32['speedup_vs_float64']:.2f}x float64; peak error {f32['peak_force_rel_err']:.2e} "
+                                f"(not used: default float64)"),
         ("compile_s", g(jx["compile_s"], "{:.1f}"), f"vmapped population {a.population}, no persistent cache"),
         ("cli cold compile_s", g(cli and cli["calls"][0]["compile_s"], "{:.1f}"), f"target <= {TARGETS['cli_cold_compile_s']:g}"),
         ("cli warm to first sim (s)", g(cli and cli["calls"][1]["to_first_simulation_s"], "{:.1f}"),

@@ -13,7 +13,9 @@ _os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax as _jax  # noqa: E402
 
-_jax.config.update("jax_enable_x64", True)
+# JAXTYRE_FLOAT32=1 leaves JAX in float32: only for measuring what float32 would buy
+# (`benchmarks/run.py` reports its speed and peak error); never the default.
+_jax.config.update("jax_enable_x64", _os.environ.get("JAXTYRE_FLOAT32", "0") != "1")
 
 from .params import TyreParams, QuarterCarParams, PARAM_NAMES, QUARTER_CAR_NAMES  # noqa: E402
 
