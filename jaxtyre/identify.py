@@ -62,11 +62,20 @@ def check_free(names) -> tuple[str, ...]:
             raise ValueError(f"--free {n!r} is not a tyre parameter (known: {', '.join(PARAM_NAMES)})")
         if n == "mu":
             raise ValueError("--free mu: mu may not be fitted in log space from 0; fix it in --params")
+        if n in BUILD_TIME_NAMES:
+            raise ValueError(f"--free {n}: the enveloping cams and the contact half length shape the effective "
+                             f"road, which is built once per test, so fitting {n} would change nothing; "
+                             f"set it in --params")
     if len(set(names)) != len(names):
         raise ValueError(f"--free {','.join(names)}: a name is given twice")
     if not names:
         raise ValueError("--free: at least one parameter is needed")
     return names
+
+
+#: Parameters used only when a test is built (the effective road's cams; the contact half
+#: length the tyre derivation already used): a member's value of them would have no effect.
+BUILD_TIME_NAMES = ("a_e", "b_e", "c_e", "l_s", "a_half")
 
 
 @dataclasses.dataclass(frozen=True)

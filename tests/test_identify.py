@@ -135,7 +135,7 @@ def _write(path, text):
     return str(path)
 
 
-@pytest.mark.parametrize("case", ["missing", "unsorted", "nan", "bounds", "free"])
+@pytest.mark.parametrize("case", ["missing", "unsorted", "nan", "bounds", "free", "free_cam"])
 def test_fit_bad_input(measured, tmp_path, capsys, case):
     good = measured["noisy"]
     extra = []
@@ -148,12 +148,13 @@ def test_fit_bad_input(measured, tmp_path, capsys, case):
         meas = _write(tmp_path / "m.csv", "t_s,Fx_N,Fz_N\n" + "".join(f"{t / 100},0,{'nan' if t == 5 else 5778}\n" for t in range(20)))
     elif case == "bounds":
         extra = ["--bounds", _write(tmp_path / "b.toml", "k_x = [1e7, 1e6]\n")]
-    elif case == "free":
+    elif case in ("free", "free_cam"):
+        bad = {"free": "kz", "free_cam": "l_s"}[case]  # unknown; built into the effective road
         args = _fit_args(good, tmp_path / "out")
-        args[args.index("--free") + 1] = "k_x,kz"
+        args[args.index("--free") + 1] = f"k_x,{bad}"
         assert main(args) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "kz" in err[0]
+        assert len(err) == 1 and bad in err[0]
         assert not (tmp_path / "out").exists()
         return
     capsys.readouterr()
