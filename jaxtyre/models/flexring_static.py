@@ -1,11 +1,13 @@
 r"""Static equilibrium of the flexible ring, its stable time step, and the bending calibration.
 
 `static_solve` finds the loaded shape on a flat road by Newton's method on
-$\nabla_X U = F_\mathrm{gravity} + F_\mathrm{centrifugal}$ together with the load condition
+$\nabla_X U = F_\mathrm{gravity} - m\,\ddot X_\mathrm{rolling}$ together with the load condition
 $Q_{z_r} = $ load (the tyre's vertical force on the rim), the rim held at $\theta = 0$ and
-the tread frictionless. A spinning tyre ($\Omega$, rad/s) is solved in the co-rotating
-frame with the centrifugal body force $m\,\Omega^2 (X - C)$ (its Coriolis force does no
-work and is left out), which gives the start of a rolling simulation.
+the tread frictionless. A rolling tyre (spin $\Omega$, rad/s) is solved for steady rolling:
+its shape stands still under the axle while the material flows along it, $X_i(t) =
+S(\varphi_i - \Omega t)$, so each node's acceleration is $\Omega^2 S''$, discretely
+$\Omega^2 (X_{i+1} - 2X_i + X_{i-1})/\Delta\varphi^2$: centripetal on the free belt,
+zero in the flat contact patch. This gives the start of a rolling simulation.
 """
 
 from __future__ import annotations
@@ -40,7 +42,10 @@ def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin):
         Q = conservative_forces(ps, road, q)
         X = y[:n].reshape(p.n_seg, 2)
         c = jnp.stack([x_r, y[n]])
-        f = Q[:n].reshape(p.n_seg, 2) + p.m_node * spin**2 * (X - c)
+        # steady rolling: the material flows along the stationary shape, X_i(t) = S(phi_i - spin t),
+        # so its acceleration is spin^2 S'' (zero in the flat patch, centripetal elsewhere)
+        accel = spin**2 * (jnp.roll(X, -1, axis=0) - 2.0 * X + jnp.roll(X, 1, axis=0)) / p.dphi**2
+        f = Q[:n].reshape(p.n_seg, 2) - p.m_node * accel
         f = f.at[:, 1].add(-p.m_node * G)
         return jnp.concatenate([f.reshape(-1), jnp.atleast_1d(Q[RIM_Z] - load)])
 
