@@ -107,9 +107,9 @@ def test_energy_is_conserved_undamped_frictionless(cleat):
         assert fz.max() > 6500.0  # it did hit the cleat
         drift.append(np.max(np.abs(e - e[0])))
     # the potential energy swings by 36 J over the pass (belt entering and leaving the patch,
-    # the cleat): 0.05 J is 1.4e-3 of it (measured 3.8 mJ)
+    # the cleat): 0.05 J is 1.4e-3 of it (measured 2.7 mJ)
     assert drift[0] < 0.05
-    assert drift[1] < drift[0] / 3.0  # second order in the step: 4x (measured 3.96x)
+    assert drift[1] < drift[0] / 3.0  # second order in the step: 4x (measured 4-5x)
 
 
 def test_friction_sticks_below_the_limit_and_slides_at_it():
