@@ -567,6 +567,18 @@ def worker_flexring(a):
     return out
 
 
+def measure_fit(a):
+    """The recovery fit in a fresh worker process, with the load before and the CPU use during it."""
+    extra = ["--fit-population", str(a.fit_population), "--fit-generations", str(a.fit_generations),
+             "--fit-refine-steps", str(a.fit_refine_steps), "--fit-refine-patience", str(a.fit_refine_patience)]
+    if a.cpu_devices:
+        extra += ["--cpu-devices", str(a.cpu_devices)]
+    la, meter = loadavg(), CpuMeter()
+    fit = run_worker("fit", extra)
+    fit.update(loadavg_before=la, cpu=meter.read())
+    return fit
+
+
 def run_worker(kind, extra, n_devices=None, pin_one_core=False, timeout=None, env_extra=None):
     """Run this script as a worker in a fresh process; returns its JSON (last stdout line).
 
@@ -708,13 +720,7 @@ def main():
         return res
 
     if a.only_fit:
-        extra = ["--fit-population", str(a.fit_population), "--fit-generations", str(a.fit_generations),
-                 "--fit-refine-steps", str(a.fit_refine_steps), "--fit-refine-patience", str(a.fit_refine_patience)]
-        if a.cpu_devices:
-            extra += ["--cpu-devices", str(a.cpu_devices)]
-        la, meter = loadavg(), CpuMeter()
-        fit = run_worker("fit", extra)
-        fit.update(loadavg_before=la, cpu=meter.read())
+        fit = measure_fit(a)
         print(json.dumps(fit))
         return fit
 
@@ -833,14 +839,7 @@ def main():
     # ---- fit -----------------------------------------------------------------------------
     fit = None
     if not a.skip_fit:
-        extra = ["--fit-population", str(a.fit_population), "--fit-generations", str(a.fit_generations),
-                 "--fit-refine-steps", str(a.fit_refine_steps), "--fit-refine-patience", str(a.fit_refine_patience)]
-        if a.cpu_devices:
-            extra += ["--cpu-devices", str(a.cpu_devices)]
-        la, meter = loadavg(), CpuMeter()
-        fit = run_worker("fit", extra)
-        fit["loadavg_before"] = la
-        fit["cpu"] = meter.read()
+        fit = measure_fit(a)
         print(f"fit (recovery draw 1, {a.fit_population} x {a.fit_generations} + {a.fit_refine_steps}, "
               f"{fit['devices']} device(s)): {fit['fit_wall_s']:.1f} s (setup {fit['setup_s']:.1f}, search "
               f"{fit['search_s']:.1f}, refine {fit['refine_s']:.1f}, stopped at step "

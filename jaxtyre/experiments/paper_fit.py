@@ -119,12 +119,17 @@ def parse_models(v, allowed=MODEL_NAMES) -> tuple:
     return names
 
 
+def reject_unknown(experiment: str, kw: dict, fields) -> None:
+    """ValueError (one line) for an option the experiment does not take."""
+    unknown = [k for k in kw if k not in fields]
+    if unknown:
+        raise ValueError(f"--{unknown[0].replace('_', '-')} does not apply to experiment {experiment} "
+                         f"(it takes {', '.join('--' + k.replace('_', '-') for k in fields)})")
+
+
 def check_options(**kw) -> dict:
     """Validate the command line's options (ValueError, one line); returns `run`'s keywords."""
-    unknown = [k for k in kw if k not in OPTION_FIELDS]
-    if unknown:
-        raise ValueError(f"--{unknown[0].replace('_', '-')} does not apply to experiment paper-fit "
-                         f"(it takes {', '.join('--' + k.replace('_', '-') for k in OPTION_FIELDS)})")
+    reject_unknown("paper-fit", kw, OPTION_FIELDS)
     return dataclasses.asdict(settings(**kw))
 
 

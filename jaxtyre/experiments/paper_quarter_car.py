@@ -101,10 +101,7 @@ def settings(**kw) -> Settings:
 
 
 def check_options(**kw) -> dict:
-    unknown = [k for k in kw if k not in OPTION_FIELDS]
-    if unknown:
-        raise ValueError(f"--{unknown[0].replace('_', '-')} does not apply to experiment paper-quarter-car "
-                         f"(it takes {', '.join('--' + k for k in OPTION_FIELDS)})")
+    paper_fit.reject_unknown("paper-quarter-car", kw, OPTION_FIELDS)
     s = settings(**kw)
     if s.fit is None and not _has_fits(DEFAULT_FIT_DIR, s.models):
         paper_fit.settings(**SMALL_FIT, models=s.models)  # the fallback fit's input (the reference set) exists
