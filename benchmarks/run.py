@@ -544,24 +544,20 @@ def worker_flexring(a):
     import jax
 
     import jaxtyre  # noqa: F401
-    from jaxtyre.flexring_scenario import build_flex
+    from jaxtyre.flexring_scenario import simulate_flex
     from jaxtyre.scenario import Scenario
 
     out = {}
     for n_seg in (100, 200):
         scn = Scenario(model="flexring", segments=n_seg)
-        t0 = time.perf_counter()
-        b = build_flex(scn)
-        t1 = time.perf_counter()
+        _, s, b = simulate_flex(scn)  # builds, compiles and runs once (timed)
         args = (b["params"], b["road"], b["q0"], b["qd0"])
-        compiled = b["run"].lower(*args).compile()
-        t2 = time.perf_counter()
-        runs = []
-        for _ in range(3):
+        runs = [s["run_s"]]
+        for _ in range(2):
             t = time.perf_counter()
-            jax.block_until_ready(compiled(*args))
+            jax.block_until_ready(b["compiled"](*args))
             runs.append(time.perf_counter() - t)
-        out[str(n_seg)] = {"build_s": t1 - t0, "compile_s": t2 - t1, "run_s": runs, "rtf": min(runs) / scn.duration,
+        out[str(n_seg)] = {"build_s": s["build_s"], "compile_s": s["compile_s"], "run_s": runs, "rtf": min(runs) / scn.duration,
                            "dt_s": b["sim"].dt, "steps": b["sim"].steps_per_sample * round(scn.duration * scn.sample_rate),
                            "us_per_step": 1e6 * min(runs) / (b["sim"].steps_per_sample * round(scn.duration * scn.sample_rate))}
     return out

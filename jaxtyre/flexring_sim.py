@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .models.flexring import (
-    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, ContactRoad, gravity_mask, masses, n_coords,
+    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, gravity_mask, masses, n_coords,
     nodes, potential, strains, tyre_forces,
 )
 from .models.flexring_params import FlexRingParams

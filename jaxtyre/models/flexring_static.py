@@ -151,15 +151,6 @@ def longest_step(p: FlexRingParams, road, q) -> tuple[float, float]:
     return float(np.min(limit)), float(np.max(w))
 
 
-def fastest_rate(p: FlexRingParams, road, q, m_rim=1.0, m_body=1.0) -> float:
-    """Largest natural angular frequency (rad/s) of the nodes linearised at `q` (contact included)."""
-    n = 2 * p.n_seg
-    H = _stiffness(p, road, q)
-    m = np.asarray(masses(p, m_rim, m_body))[:n]
-    Hs = np.asarray(H) / np.sqrt(np.outer(m, m))
-    return float(math.sqrt(max(np.max(np.linalg.eigvalsh(Hs)), 0.0)))
-
-
 def ring_modes(p: FlexRingParams, n_max: int = 3) -> list[dict]:
     """Natural frequencies of the unloaded ring on a clamped rim, by circumferential order n.
 
@@ -169,7 +160,7 @@ def ring_modes(p: FlexRingParams, n_max: int = 3) -> list[dict]:
     """
     from .flexring_params import continuum, ring_frequencies
 
-    road = ContactRoadFar()
+    road = far_road()
     q = _pack(p, circle(p, jnp.zeros(2)), 0.0, 0.0)
     n = 2 * p.n_seg
     K = np.asarray(_stiffness(p, road, q))
@@ -190,7 +181,7 @@ def ring_modes(p: FlexRingParams, n_max: int = 3) -> list[dict]:
              "analytic_hz": float(ring_frequencies(**c, n=order)[0])} for order in range(n_max + 1)]
 
 
-def ContactRoadFar():
+def far_road():
     """A road far below the tyre (no block touches it)."""
     from .flexring import ContactRoad
 

@@ -31,7 +31,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from ..tyres import FREY, REFERENCE_LOADS, TNO, TYRE_NAMES, VAN, tyre
+from ..tyres import FREY, REFERENCE_LOADS, TYRE_NAMES, VAN, tyre
 from .flexring import ContactRoad
 from .flexring_params import DEFAULT_BLOCKS, DEFAULT_SEGMENTS, FlexRingParams, from_tyre, vertical_stiffness
 from .flexring_static import contact_length, static_solve
