@@ -91,34 +91,110 @@ def linearise(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0):
 
 DAMPERS = ("c_x", "c_z", "c_theta", "c_vr", "c_cr", "c_contact")
 
+#: Eigenvalues whose moduli agree to this relative tolerance form one degenerate cluster.
+DEGENERATE_RTOL = 1e-6
+#: Energy shares closer than this are a tie, broken by the order of `_CARRIERS`.
+_SHARE_TIE = 1e-9
+
+
+def _energy_forms(names, p):
+    """Per-carrier diagonal kinetic-energy weights over the state entries: label -> vector."""
+    forms = {}
+    for i, n in enumerate(names):
+        if n in _CARRIERS:
+            label, mass = _CARRIERS[n]
+            forms.setdefault(label, np.zeros(len(names)))[i] = float(getattr(p, mass))
+    return forms
+
+
+def _aligned_basis(v: np.ndarray, forms: dict) -> tuple[np.ndarray, list[str]]:
+    r"""A basis of the span of `v` (n x m, eigenvectors of one degenerate eigenvalue) chosen by a rule.
+
+    Any basis of a degenerate eigenspace is as valid as any other, so `np.linalg.eig`
+    returns one that depends on rounding. This picks, one vector at a time, the vector of
+    the subspace that puts the largest share of its kinetic energy $T = \sum_i m_i |v_i|^2$
+    on one carrier (the carrier whose best share is largest; ties by the fixed carrier
+    order), then continues in the T-orthogonal complement. For a subspace spanned by two
+    pure motions (the TNO tyre's belt x and z at 76.63 Hz) it returns exactly those two.
+    Returns the basis (n x m) and the carrier each vector was aligned with.
+    """
+    labels = list(forms)
+    d_tot = sum(forms.values())
+    t = (v.conj().T * d_tot) @ v  # m x m Hermitian kinetic-energy form
+    t = 0.5 * (t + t.conj().T)
+    ell = np.linalg.cholesky(t)
+    whiten = np.linalg.inv(ell).conj().T  # v @ whiten has a T-orthonormal basis
+    w = v @ whiten
+    parts = {lbl: (w.conj().T * forms[lbl]) @ w for lbl in labels}
+    basis = np.eye(v.shape[1], dtype=complex)  # remaining subspace, orthonormal, in whitened coordinates
+    out, chosen = [], []
+    while basis.shape[1]:
+        best = None
+        for lbl in labels:
+            h = basis.conj().T @ parts[lbl] @ basis
+            s, y = np.linalg.eigh(0.5 * (h + h.conj().T))
+            if best is None or s[-1] > best[0] + _SHARE_TIE:
+                best = (s[-1], lbl, y[:, -1])
+        _, lbl, y = best
+        out.append(w @ (basis @ y))
+        chosen.append(lbl)
+        # the orthogonal complement of y within the remaining subspace
+        q, _ = np.linalg.qr(np.column_stack([y, np.eye(len(y))]))
+        basis = basis @ q[:, 1:len(y)]
+    return np.column_stack(out), chosen
+
 
 def modes(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0) -> list[dict]:
-    """The modes of one condition, sorted by frequency (see the module docstring)."""
+    r"""The modes of one condition, sorted by frequency (see the module docstring).
+
+    Degenerate modes (eigenvalue moduli equal to `DEGENERATE_RTOL`) get a basis chosen
+    by a rule ([`_aligned_basis`][]) and all report the cluster's mean frequency; the
+    damping of each is the diagonal entry of the dampers' perturbation in that basis,
+    $\delta\lambda_k = w_k^T (A - A_0) v_k$ with $w_k$ the dual left basis ($W^T V = I$).
+    The list is ordered by frequency, then by the fixed carrier order, so it does not
+    depend on rounding.
+    """
     a0, names = linearise(p.replace(**{n: 0.0 for n in DAMPERS}), cfg, condition, load)
     a, _ = linearise(p, cfg, condition, load)
     lam, vec = np.linalg.eig(a0)
     lam_t, vec_t = np.linalg.eig(a0.T)  # left eigenvectors: w^H = u^T
+    forms = _energy_forms(names, p)
+    order = {lbl: i for i, (lbl, _) in enumerate(_CARRIERS.values())}
+    upper = [k for k in np.argsort(np.abs(lam), kind="stable")
+             if lam[k].imag > 1e-6 * max(1.0, abs(lam[k]))]  # real eigenvalues and lower halves are not modes
+    clusters = []
+    for k in upper:
+        if clusters and abs(abs(lam[k]) - abs(lam[clusters[-1][0]])) <= DEGENERATE_RTOL * abs(lam[k]):
+            clusters[-1].append(k)
+        else:
+            clusters.append([k])
     out = []
-    for k in np.argsort(np.abs(lam)):
-        if lam[k].imag <= 1e-6 * max(1.0, abs(lam[k])):
-            continue  # real eigenvalue, or the lower half of a pair
-        v = vec[:, k]
-        u = vec_t[:, int(np.argmin(np.abs(lam_t - lam[k])))]
-        d_lam = (u @ (a - a0) @ v) / (u @ v)
-        energy = {}
-        for i, n in enumerate(names):
-            if n in _CARRIERS:
-                label, mass = _CARRIERS[n]
-                energy[label] = energy.get(label, 0.0) + float(getattr(p, mass)) * abs(v[i]) ** 2
-        total = sum(energy.values()) or 1.0
-        share = {lbl: e / total for lbl, e in sorted(energy.items(), key=lambda kv: -kv[1])}
-        wn = abs(lam[k])
-        out.append({
-            "name": next(iter(share)),
-            "frequency_hz": float(wn / (2 * np.pi)),
-            "damping_ratio": float(-d_lam.real / wn),
-            "energy_share": {lbl: round(s, 4) for lbl, s in share.items() if s > 1e-4},
-        })
+    for ks in clusters:
+        v = vec[:, ks]
+        used = set()
+        left = []
+        for k in ks:  # the left eigenvectors of the same eigenvalues
+            j = min((j for j in range(len(lam_t)) if j not in used), key=lambda j: abs(lam_t[j] - lam[k]))
+            used.add(j)
+            left.append(vec_t[:, j])
+        u = np.column_stack(left)
+        if len(ks) > 1:
+            v, _ = _aligned_basis(v, forms)
+        w = u @ np.linalg.inv(v.T @ u)  # dual basis: w^T v = I
+        d_lam = np.einsum("ik,ij,jk->k", w, a - a0, v)
+        wn = float(np.mean(np.abs(lam[ks])))
+        for j in range(len(ks)):
+            vj = v[:, j]
+            energy = {lbl: float(np.sum(d * np.abs(vj) ** 2)) for lbl, d in forms.items()}
+            total = sum(energy.values()) or 1.0
+            share = {lbl: e / total for lbl, e in sorted(energy.items(), key=lambda kv: (-kv[1], order[kv[0]]))}
+            out.append({
+                "name": next(iter(share)),
+                "frequency_hz": wn / (2 * np.pi),
+                "damping_ratio": float(-d_lam[j].real / wn),
+                "energy_share": {lbl: round(s, 4) for lbl, s in share.items() if s > 1e-4},
+            })
+    out.sort(key=lambda m: (m["frequency_hz"], order[m["name"]]))
     return out
 
 

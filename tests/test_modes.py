@@ -210,3 +210,87 @@ def test_loaded_modes_exist_finite_positive(name, model):
     # the road adds stiffness under the tread: its vertical mode rises with contact
     unloaded = modes(p, MODELS[model], "unloaded")
     assert find(loaded, "tread vertical")["frequency_hz"] > find(unloaded, "tread vertical")["frequency_hz"]
+
+
+# --------------------------------------------------------------------------
+# degenerate modes: the basis is chosen by a rule, not by rounding
+# --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_degenerate_subspace_basis_is_independent_of_the_input_basis(seed):
+    """Two pure motions mixed by a random unitary matrix come back as the two pure motions."""
+    from jaxtyre.modes import _aligned_basis
+
+    rng = np.random.default_rng(seed)
+    n = 6
+    forms = {"a": np.array([2.0, 0, 0, 0, 0, 0]), "b": np.array([0, 0, 3.0, 0, 0, 0]),
+             "c": np.array([0, 0, 0, 0, 1.0, 0])}
+    pure = np.zeros((n, 2), dtype=complex)
+    pure[0, 0], pure[3, 0] = 1.0, 0.4j  # motion "a" (entry 3 carries no kinetic energy)
+    pure[2, 1], pure[5, 1] = 1.0, -0.2  # motion "b"
+    q, _ = np.linalg.qr(rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2)))
+    basis, labels = _aligned_basis(pure @ q, forms)
+    assert sorted(labels) == ["a", "b"]
+    for j, lbl in enumerate(labels):
+        e = {k: float(np.sum(d * np.abs(basis[:, j]) ** 2)) for k, d in forms.items()}
+        assert e[lbl] / sum(e.values()) > 1 - 1e-12, (labels, e)
+
+
+def hand_built_unloaded(p, rigid_rotation: bool):
+    r"""(frequency Hz, first-order damping ratio, group) of each unloaded mode from M, C, K by hand.
+
+    The same coordinates as `analytic_unloaded`; the dampers act where the springs do
+    ($c_z, c_{vr}$ vertical; $c_x, c_\theta, c_{cr}$ in plane). For an undamped mode
+    $\phi$ the first-order damping ratio is $\zeta = \phi^T C \phi / (2\omega\,\phi^T M \phi)$.
+    """
+    f = lambda n: float(getattr(p, n))  # noqa: E731
+    groups = {}
+    kv = lambda a, b: np.array([[a + b, -b], [-b, b]])  # noqa: E731
+    groups["vertical"] = (kv(f("k_z"), f("k_vr")), kv(f("c_z"), f("c_vr")), np.diag([f("m_ring"), f("m_tread")]))
+    r = f("r_eff")
+    if rigid_rotation:
+        g = np.array([-1.0, 1.0])
+        groups["in-plane"] = (np.diag([f("k_x"), 0.0]) + f("k_cr") * np.outer(g, g),
+                              np.diag([f("c_x"), 0.0]) + f("c_cr") * np.outer(g, g),
+                              np.diag([f("m_ring"), f("m_tread")]))
+    else:
+        g = np.array([-1.0, r, 1.0])
+        groups["in-plane"] = (np.diag([f("k_x"), f("k_theta"), 0.0]) + f("k_cr") * np.outer(g, g),
+                              np.diag([f("c_x"), f("c_theta"), 0.0]) + f("c_cr") * np.outer(g, g),
+                              np.diag([f("m_ring"), f("i_ring"), f("m_tread")]))
+    out = []
+    for name, (k, c, m) in groups.items():
+        w2, phi = scipy.linalg.eigh(k, m)
+        for j in range(len(w2)):
+            w = math.sqrt(w2[j])
+            v = phi[:, j]
+            out.append((w / (2 * math.pi), float(v @ c @ v / (2 * w * (v @ m @ v))), name))
+    return sorted(out)
+
+
+def test_tno_degenerate_belt_modes_are_labelled_once_each():
+    """The TNO tyre's belt fore-aft and vertical modes coincide (76.63 Hz): one of each, with the
+    damping ratios of the two hand-built (in-plane, vertical) systems, in either order of the input basis."""
+    p = tyre("tno_205_60r15", 4000.0)
+    unloaded = modes(p, MODELS["rrt10"], "unloaded")
+    bx, bz = find(unloaded, "fore-aft (ring"), find(unloaded, "vertical (ring")
+    assert bx["frequency_hz"] == bz["frequency_hz"]
+    assert "belt vertical (ring z)" not in bx["energy_share"]  # pure in-plane
+    assert set(bz["energy_share"]) == {BELT_Z, "tread vertical"}  # pure vertical
+    want = hand_built_unloaded(p, rigid_rotation=False)
+    assert len(want) == len(unloaded)
+    degenerate = {name: (fr, z) for fr, z, name in want if rel(fr, FREQ_LONG) < 1e-6}
+    assert set(degenerate) == {"vertical", "in-plane"}
+    assert rel(bx["damping_ratio"], degenerate["in-plane"][1]) < 1e-6
+    assert rel(bz["damping_ratio"], degenerate["vertical"][1]) < 1e-6
+
+
+@pytest.mark.parametrize("name", TYRE_NAMES)
+def test_unloaded_damping_ratios_match_hand_built_matrices(name):
+    p = tyre(name, LOADS[name])
+    # paired by frequency to 1e-6 Hz, then damping: degenerate pairs match whatever their rounding
+    got = sorted((round(m["frequency_hz"], 6), m["damping_ratio"]) for m in modes(p, MODELS["rrt10"], "unloaded"))
+    want = sorted((round(fr, 6), z, g) for fr, z, g in hand_built_unloaded(p, rigid_rotation=False))
+    for (fg, zg), (fw, zw, _) in zip(got, want):
+        assert rel(fg, fw) < 1e-6 and rel(zg, zw) < 1e-6, (got, want)
