@@ -1,19 +1,33 @@
 """`jaxtyre` command line: argument parsing and file writing only.
 
+## Exit status
+
+| status | meaning |
+|---|---|
+| 0 | done: every output file written |
+| 2 | bad input: one line on stderr naming the value and the rule; nothing written into --out |
+| 3 | the simulation failed (a force non-finite or beyond `jaxtyre.simulate.MAX_FORCE`, or the solver stopped): one line on stderr naming what failed, where and when; `simulate` withholds its trace (no trace.csv, no trace.png) and writes only `summary.json` with `"ok": false` and that line as `"failure"` |
+
 Bad input ends a command with exit status 2 and one line on stderr that names the
-value and the rule; every output file is written to a temporary name and renamed,
-and nothing is written before all input has been checked.
+value and the rule; every output file is written to a unique temporary name and renamed
+(`jaxtyre.io.results`), and nothing is written before all input has been checked. A
+library `SimulationFailed` (`jaxtyre.failure`) ends it with exit status 3. No traceback.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import os
 import sys
 import time
+
+from .failure import SimulationFailed, check_trace, describe_failure
+from .io.results import write_csv, write_json, write_table  # noqa: F401 (also importable from here)
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_SIMULATION_FAILED = 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,45 +47,6 @@ def _enable_compilation_cache() -> None:
 
 
 # ----------------------------------------------------------------------------- writing
-
-def _atomic_write(path: str, text: str) -> None:
-    tmp = os.path.join(os.path.dirname(path) or ".", "." + os.path.basename(path) + ".tmp")
-    with open(tmp, "w", newline="") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
-def write_json(path: str, obj) -> None:
-    _atomic_write(path, json.dumps(obj, indent=2, default=float) + "\n")
-
-
-def write_csv(path: str, cols: dict) -> None:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    names = list(cols)
-    w.writerow(names)
-    n = len(cols[names[0]])
-    for i in range(n):
-        w.writerow([repr(float(cols[k][i])) for k in names])
-    _atomic_write(path, buf.getvalue())
-
-
-def write_table(path: str, header, rows) -> None:
-    """CSV with mixed cells: strings as they are, ints as ints, floats by repr (round trip)."""
-    def cell(v):
-        if isinstance(v, str):
-            return v
-        if isinstance(v, (bool, int)):
-            return str(int(v))
-        return repr(float(v))
-
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(list(header))
-    for r in rows:
-        w.writerow([cell(v) for v in r])
-    _atomic_write(path, buf.getvalue())
-
 
 def _prepare_out(path: str) -> str:
     if os.path.exists(path) and not os.path.isdir(path):
@@ -118,6 +93,22 @@ def _scenario(a):
 
 # ----------------------------------------------------------------------------- commands
 
+def _solver_text(solver: dict) -> str:
+    """`summary["solver"]` in words: "Tsit5, fixed step 0.0001 s"."""
+    method = solver.get("method", solver.get("kind", "?"))
+    kind = " fixed" if solver.get("kind") == "fixed" else ""
+    return f"{method},{kind} step {solver['dt_s']:g} s"
+
+
+def _withhold(out: str, names) -> None:
+    """Remove earlier results that a failed run does not replace (they would pass for its own)."""
+    for name in names:
+        try:
+            os.unlink(os.path.join(out, name))
+        except FileNotFoundError:
+            pass
+
+
 def cmd_simulate(a) -> int:
     from .plots import write_trace_png
     from .scenario import simulate
@@ -133,7 +124,18 @@ def cmd_simulate(a) -> int:
         cols, summary, b = simulate_flex(scn)
     else:
         cols, summary, _ = simulate(scn)
+    failure = describe_failure(cols["t_s"], cols["Fx_N"], cols["Fz_N"], summary["ok"], _solver_text(summary["solver"]))
     out = _prepare_out(a.out)
+    if failure is not None:
+        # the trace is withheld; summary.json says what happened (ok false, the stderr line)
+        line = f"jaxtyre simulate: simulation failed: {failure}"
+        _withhold(out, ("trace.csv", "trace.png", "belt.png"))
+        summary["ok"] = False
+        summary["failure"] = line
+        summary["wall_s"] = time.perf_counter() - t0
+        write_json(os.path.join(out, "summary.json"), summary)
+        sys.stderr.write(line + "\n")
+        return EXIT_SIMULATION_FAILED
     summary["wall_s"] = time.perf_counter() - t0
     write_csv(os.path.join(out, "trace.csv"), cols)
     write_trace_png(os.path.join(out, "trace.png"), cols,
@@ -149,7 +151,7 @@ def cmd_simulate(a) -> int:
     print(f"{a.model} {a.tyre}: Fz static {f['Fz_static_N']:.1f} N, max {f['Fz_max_N']:.1f} N; "
           f"Fx {f['Fx_min_N']:.1f} .. {f['Fx_max_N']:.1f} N; compile {summary['compile_s']:.2f} s, "
           f"run {summary['run_s']:.3f} s -> {out}")
-    return 0 if summary["ok"] else 1
+    return EXIT_OK
 
 
 def cmd_modes(a) -> int:
@@ -230,6 +232,7 @@ def cmd_fit(a) -> int:
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
                       progress=not a.no_progress)
+    _check_initial_fit(opts)
     r = run_fit(opts)
     out = _prepare_out(a.out)
     s = r["summary"]
@@ -252,6 +255,21 @@ def cmd_fit(a) -> int:
     return 0
 
 
+def _check_initial_fit(opts) -> None:
+    """`SimulationFailed` naming the test file if a test's simulation fails at the initial parameters.
+
+    The search penalises members whose simulation fails (that is normal); a start that
+    fails is not, and is reported before the search spends its time.
+    """
+    from .fit import build_tests
+
+    for t in build_tests(opts):
+        b = t.built
+        tr = b.run(b.params, b.qc, b.road)
+        check_trace(tr.t, tr.Fx, tr.Fz, tr.ok, f"Tsit5, fixed step {b.dt:g} s",
+                    f"--measured {t.name} at the initial parameters")
+
+
 def _add_modes_args(p: argparse.ArgumentParser) -> None:
     _add_scenario_args(p, need_rig=False)
 
@@ -266,6 +284,9 @@ def cmd_sensitivity(a) -> int:
     names = sens.parse_free(a.free, b.params, b.cfg)
     if a.n_least < 1:
         raise ValueError(f"--n-least = {a.n_least} must be >= 1")
+    nominal = b.run(b.params, b.qc, b.road)  # a study of a failed trace means nothing: exit 3 first
+    check_trace(nominal.t, nominal.Fx, nominal.Fz, nominal.ok, f"Tsit5, fixed step {b.dt:g} s",
+                "the nominal trace")
     st = sens.analyse(b, names, mode=a.jacobian, n_least=a.n_least, nested=a.reduce)
     summary = {"model": a.model, "tyre": a.tyre, "rig": a.rig, "road": a.road, "speed_kmh": a.speed,
                "load_N": a.load, "duration_s": a.duration, "sample_rate_hz": a.sample_rate,
@@ -310,31 +331,13 @@ def _add_sensitivity_args(p: argparse.ArgumentParser) -> None:
                    help="jacfwd through diffrax.ForwardMode (default) or jacrev with checkpointing")
 
 
-#: experiment options: name -> (type, help). An experiment takes the ones its `run.check_options` accepts.
-EXPERIMENT_OPTIONS = {
-    "population": (int, "paper-fit: CMA-ES population per model (default 64)"),
-    "generations": (int, "paper-fit: CMA-ES generations (default 40)"),
-    "refine_steps": (int, "paper-fit: gradient refinement steps (default 20)"),
-    "refine_starts": (int, "paper-fit: refinement starts (default 2)"),
-    "seed": (int, "paper-fit: random seed (default 0)"),
-    "fit_speeds": (str, "paper-fit: speeds (km/h) of the reference files fitted on, comma-separated, or 'all' "
-                        "(default 10,40; the other files are held out)"),
-    "models": (str, "paper-fit: comma list of rrt10, rrt8, rrt7 (default all); paper-quarter-car: of rrt10, rrt8"),
-    "reference": (str, "paper-fit: folder of the flexible ring reference set with index.csv (default data/flexring)"),
-    "fit": (str, "paper-quarter-car: a paper-fit output folder (fitted_MODEL.toml; default out/paper-fit if it "
-                 "has them, else a small fit is run first)"),
-    "speed": (float, "paper-quarter-car: speed over both obstacles, km/h (default 20)"),
-    "duration": (float, "paper-quarter-car: simulated time, s (default 1.0)"),
-}
-
-
 def cmd_experiment(a) -> int:
-    from .experiments import EXPERIMENTS
+    from .experiments import EXPERIMENTS, command_line_options
 
     if a.name not in EXPERIMENTS:
         raise ValueError(f"experiment {a.name!r} is unknown: choose one of {', '.join(EXPERIMENTS)}")
     fn = EXPERIMENTS[a.name]
-    given = {k: getattr(a, k) for k in EXPERIMENT_OPTIONS if getattr(a, k, None) is not None}
+    given = {k: getattr(a, k) for k in command_line_options() if getattr(a, k, None) is not None}
     check = getattr(fn, "check_options", None)
     if check is None:
         if given:
@@ -362,8 +365,10 @@ def cmd_experiment(a) -> int:
 def _add_experiment_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", help="experiment name: paper-reduction, rumble-strips, paper-fit, paper-quarter-car "
                                 "(descriptions in jaxtyre.experiments.DESCRIPTIONS)")
+    from .experiments import command_line_options  # each experiment declares its own (OPTIONS)
+
     p.add_argument("--out", default=None, help="output folder (default out/NAME)")
-    for name, (kind, text) in EXPERIMENT_OPTIONS.items():
+    for name, (kind, text) in command_line_options().items():
         p.add_argument("--" + name.replace("_", "-"), dest=name, type=kind, default=None, help=text)
     p.add_argument("--cpu-devices", type=int, default=None,
                    help="JAX CPU devices for the experiments that shard a population (default: one per core)")
@@ -403,7 +408,11 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
         msg = " ".join(str(e).split())
         sys.stderr.write(f"jaxtyre {a.command}: error: {msg}\n")
-        return 2
+        return EXIT_BAD_INPUT
+    except SimulationFailed as e:
+        msg = " ".join(str(e).split())
+        sys.stderr.write(f"jaxtyre {a.command}: simulation failed: {msg}\n")
+        return EXIT_SIMULATION_FAILED
 
 
 if __name__ == "__main__":

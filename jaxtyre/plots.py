@@ -1,29 +1,35 @@
-"""Figures (matplotlib, Agg backend). Each function writes one PNG atomically."""
+"""Figures through matplotlib's object API: no backend, no pyplot, no global state.
+
+Each figure has a builder `*_figure(...) -> matplotlib.figure.Figure` (a notebook shows it
+inline; `fig.savefig` writes it anywhere) and a thin writer `write_*_png(path, ...)` that
+saves it atomically (`save`). Nothing here selects a matplotlib backend: a `Figure` made
+directly renders PNG with the Agg canvas itself, whatever backend the session has.
+"""
 
 from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .io.results import atomic_path
 
-
-def save(fig, path: str) -> None:
-    """Write a figure to `path` through a temporary file and a rename."""
-    tmp = os.path.join(os.path.dirname(path) or ".", "." + os.path.basename(path) + ".tmp")
-    fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
+DPI = 110  # dots per inch of the PNG files
 
 
-def trace_figure(cols: dict, title: str, road_xz=None):
-    """Fx, Fz (and the quarter car's accelerations) against time."""
+def save(fig: Figure, path: str) -> None:
+    """Write `fig` as PNG to `path`: a unique temporary `.png` in the same folder, then a rename."""
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=DPI, format="png")
+
+
+def trace_figure(cols: dict, title: str, road_xz=None) -> Figure:
+    """Fx, Fz (N) (and the quarter car's accelerations, m/s²) against time (s); `cols` as trace.csv."""
     quarter = "az_axle_ms2" in cols
     n = 3 if quarter else 2
-    fig, ax = plt.subplots(n, 1, figsize=(8, 2.6 * n), sharex=True)
+    fig = Figure(figsize=(8, 2.6 * n))
+    ax = fig.subplots(n, 1, sharex=True)
     t = cols["t_s"]
     ax[0].plot(t, cols["Fz_N"], label="Fz (axle)")
     if "Fz_road_N" in cols:
@@ -44,12 +50,10 @@ def trace_figure(cols: dict, title: str, road_xz=None):
     return fig
 
 
-def write_trace_png(path: str, cols: dict, title: str) -> None:
-    save(trace_figure(cols, title), path)
-
-
-def write_profile_png(path: str, x, z, w, title: str) -> None:
-    fig, ax = plt.subplots(figsize=(8, 3))
+def profile_figure(x, z, w, title: str) -> Figure:
+    """A road profile `z` (m) and its effective height `w` (m) against `x` (m), drawn in mm."""
+    fig = Figure(figsize=(8, 3))
+    ax = fig.subplots()
     ax.plot(np.asarray(x), 1e3 * np.asarray(z), label="profile")
     ax.plot(np.asarray(x), 1e3 * np.asarray(w), label="effective height (two cams)")
     ax.set_xlabel("x [m]")
@@ -57,10 +61,10 @@ def write_profile_png(path: str, x, z, w, title: str) -> None:
     ax.legend()
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
 
-def write_sensitivity_png(path: str, names, features, perturb, linear, title: str) -> None:
+def sensitivity_figure(names, features, perturb, linear, title: str) -> Figure:
     """Tornado chart of the two sensitivity measures, most influential parameter on top.
 
     `names` (n,) in rank order; `features` (k,) labels; `perturb` (n, k) and `linear`
@@ -70,7 +74,8 @@ def write_sensitivity_png(path: str, names, features, perturb, linear, title: st
     names = list(names)
     perturb, linear = np.asarray(perturb, float), np.asarray(linear, float)
     n, k = perturb.shape
-    fig, axes = plt.subplots(1, 2, figsize=(11, 0.55 * n + 1.8), sharey=True, sharex=True)
+    fig = Figure(figsize=(11, 0.55 * n + 1.8))
+    axes = fig.subplots(1, 2, sharey=True, sharex=True)
     y = np.arange(n)[::-1]  # rank 1 at the top
     h = 0.8 / k
     for ax, data, label in ((axes[0], perturb, "+50 % study: Δf / s_j [%]"),
@@ -86,15 +91,16 @@ def write_sensitivity_png(path: str, names, features, perturb, linear, title: st
     axes[1].legend(loc="lower right", fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
 
-def write_model_comparison_png(path: str, t, traces: dict, title: str, window=None) -> None:
+def model_comparison_figure(t, traces: dict, title: str, window=None) -> Figure:
     """Fx and Fz against time for several models; `traces` = {label: (Fx, Fz)} (N).
 
     `window` = (t0, t1) s limits the time axis (e.g. the impact window).
     """
-    fig, ax = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    fig = Figure(figsize=(8, 5.6))
+    ax = fig.subplots(2, 1, sharex=True)
     t = np.asarray(t)
     styles = ("-", "--", ":", "-.")
     for i, (label, (fx, fz)) in enumerate(traces.items()):
@@ -109,13 +115,14 @@ def write_model_comparison_png(path: str, t, traces: dict, title: str, window=No
         ax[1].set_xlim(*window)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
 
-def write_fit_png(path: str, tests: list, history: list, refine_history: list) -> None:
+def fit_figure(tests: list, history: list, refine_history: list) -> Figure:
     """Measured vs fitted Fx, Fz for every test, and the loss history."""
     n = len(tests)
-    fig, ax = plt.subplots(n + 1, 2, figsize=(10, 2.8 * (n + 1)), squeeze=False)
+    fig = Figure(figsize=(10, 2.8 * (n + 1)))
+    ax = fig.subplots(n + 1, 2, squeeze=False)
     for i, t in enumerate(tests):
         tr = t["trace"]
         for j, ch in enumerate(("Fx", "Fz")):
@@ -142,10 +149,10 @@ def write_fit_png(path: str, tests: list, history: list, refine_history: list) -
     a.set_xlabel("refinement step")
     a.set_ylabel("smooth loss (best start)")
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
 
-def write_rumble_png(path: str, depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -> None:
+def rumble_figure(depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -> Figure:
     """Peak and rms acceleration (m/s²) against speed (km/h): one column of panels per depth (mm).
 
     `depths_mm`, `speeds_kmh`, `peak`, `rms`: one entry per case. `bands`: a sequence of
@@ -153,8 +160,8 @@ def write_rumble_png(path: str, depths_mm, speeds_kmh, peak, rms, bands=(), titl
     """
     depths_mm, speeds_kmh = np.asarray(depths_mm, float), np.asarray(speeds_kmh, float)
     ds = sorted(set(depths_mm))
-    fig, ax = plt.subplots(2, len(ds), figsize=(2.6 * len(ds) + 1.0, 6.2), sharex=True, sharey="row",
-                           squeeze=False)
+    fig = Figure(figsize=(2.6 * len(ds) + 1.0, 6.2))
+    ax = fig.subplots(2, len(ds), sharex=True, sharey="row", squeeze=False)
     alphas = np.linspace(0.15, 0.35, max(len(bands), 1))
     for j, d in enumerate(ds):
         k = np.flatnonzero(depths_mm == d)
@@ -175,12 +182,14 @@ def write_rumble_png(path: str, depths_mm, speeds_kmh, peak, rms, bands=(), titl
     ax[0, 0].legend(fontsize=7, loc="upper left")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
-def write_rumble_traces_png(path: str, t, traces: dict, title: str = "") -> None:
+
+def rumble_traces_figure(t, traces: dict, title: str = "") -> Figure:
     """Acceleration traces; `traces` = {label: (a_z array, (t_start, t_end) window)}: one panel each."""
     n = len(traces)
-    fig, ax = plt.subplots(n, 1, figsize=(9, 2.1 * n + 0.6), squeeze=False)
+    fig = Figure(figsize=(9, 2.1 * n + 0.6))
+    ax = fig.subplots(n, 1, squeeze=False)
     t = np.asarray(t)
     for a, (label, (az, win)) in zip(ax[:, 0], traces.items()):
         a.plot(t, np.asarray(az), lw=0.6)
@@ -191,10 +200,10 @@ def write_rumble_traces_png(path: str, t, traces: dict, title: str = "") -> None
     ax[-1, 0].set_xlabel("t [s] (grey: evaluation window)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
 
-def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, title: str) -> None:
+def belt_figure(p, profile, q_static, q_impact, t_impact: float, title: str) -> Figure:
     """The flexible ring's belt and block tips at the impact against the static shape.
 
     Left: the whole wheel; right: the contact region at true scale. Coordinates relative to
@@ -202,7 +211,8 @@ def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, t
     """
     from .models.flexring import RIM_X, RIM_Z, block_tips, nodes
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1, 1.6]})
+    fig = Figure(figsize=(11, 4.6))
+    axes = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.6]})
     x_road = np.asarray(profile.x)
     z_road = np.asarray(profile.z)
     for ax, zoom in zip(axes, (False, True)):
@@ -231,10 +241,10 @@ def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, t
             ax.set_aspect("equal")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
 
 
-def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
+def overlay_grid_figure(rows: list, title: str = "") -> Figure:
     """A grid of overlaid traces: one row of panels per entry of `rows`, one panel per channel.
 
     Each row is a dict: `title` (or `titles`, one per channel), `t` (s), `channels` =
@@ -243,7 +253,8 @@ def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
     """
     n = len(rows)
     m = max(len(r["channels"]) for r in rows)
-    fig, ax = plt.subplots(n, m, figsize=(4.2 * m, 2.5 * n + 0.6), squeeze=False)
+    fig = Figure(figsize=(4.2 * m, 2.5 * n + 0.6))
+    ax = fig.subplots(n, m, squeeze=False)
     styles = ("-", "--", "-.", ":")
     for i, r in enumerate(rows):
         t = np.asarray(r["t"])
@@ -268,4 +279,42 @@ def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    return fig
+
+
+# ----------------------------------------------------------------------------- writers
+
+def write_trace_png(path: str, cols: dict, title: str) -> None:
+    save(trace_figure(cols, title), path)
+
+
+def write_profile_png(path: str, x, z, w, title: str) -> None:
+    save(profile_figure(x, z, w, title), path)
+
+
+def write_sensitivity_png(path: str, names, features, perturb, linear, title: str) -> None:
+    save(sensitivity_figure(names, features, perturb, linear, title), path)
+
+
+def write_model_comparison_png(path: str, t, traces: dict, title: str, window=None) -> None:
+    save(model_comparison_figure(t, traces, title, window), path)
+
+
+def write_fit_png(path: str, tests: list, history: list, refine_history: list) -> None:
+    save(fit_figure(tests, history, refine_history), path)
+
+
+def write_rumble_png(path: str, depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -> None:
+    save(rumble_figure(depths_mm, speeds_kmh, peak, rms, bands, title), path)
+
+
+def write_rumble_traces_png(path: str, t, traces: dict, title: str = "") -> None:
+    save(rumble_traces_figure(t, traces, title), path)
+
+
+def write_belt_png(path: str, p, profile, q_static, q_impact, t_impact: float, title: str) -> None:
+    save(belt_figure(p, profile, q_static, q_impact, t_impact, title), path)
+
+
+def write_overlay_grid_png(path: str, rows: list, title: str = "") -> None:
+    save(overlay_grid_figure(rows, title), path)

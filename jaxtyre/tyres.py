@@ -38,8 +38,8 @@ from .params import QuarterCarParams, TyreParams, check_value
 # Units and constants
 # --------------------------------------------------------------------------
 
-#: m/s^2; the project's stated value for m_body = load / g (tyres brief).
-G = 9.81
+#: m/s^2; the project's stated value for m_body = load / g (tyres brief); see `jaxtyre.constants`.
+from .constants import G  # noqa: E402
 #: Pa per psi: 1 lbf / in^2 = 0.45359237 kg * 9.80665 m/s^2 / (0.0254 m)^2 (exact definitions).
 PSI = 0.45359237 * 9.80665 / 0.0254**2
 #: Pa per bar.

@@ -82,6 +82,21 @@ OPTION_FIELDS = {"population": "population", "generations": "generations", "refi
                  "refine_starts": "n_starts", "seed": "seed", "fit_speeds": "fit_speeds", "models": "models",
                  "reference": "reference"}
 
+#: the command line's options for this experiment: name -> (type, help); `jaxtyre experiment`
+#: builds its flags from every experiment's `OPTIONS` (see `jaxtyre.experiments.command_line_options`)
+OPTIONS = {
+    "population": (int, "paper-fit: CMA-ES population per model (default 64)"),
+    "generations": (int, "paper-fit: CMA-ES generations (default 40)"),
+    "refine_steps": (int, "paper-fit: gradient refinement steps (default 20)"),
+    "refine_starts": (int, "paper-fit: refinement starts (default 2)"),
+    "seed": (int, "paper-fit: random seed (default 0)"),
+    "fit_speeds": (str, "paper-fit: speeds (km/h) of the reference files fitted on, comma-separated, or 'all' "
+                        "(default 10,40; the other files are held out)"),
+    "models": (str, "paper-fit: comma list of rrt10, rrt8, rrt7 (default all)"),
+    "reference": (str, "paper-fit: folder of the flexible ring reference set with index.csv (default data/flexring)"),
+}
+assert set(OPTIONS) == set(OPTION_FIELDS)
+
 
 def _int(name, v, lo):
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
@@ -410,7 +425,7 @@ def summary_dict(c: dict) -> dict:
 
 def run(out_dir: str, **options) -> dict:
     """Fit, evaluate, then write the tables, fitted_MODEL.toml, paper_fit.png and summary.json."""
-    from ..cli import write_json, write_table
+    from ..io.results import write_json, write_table
     from ..paramfile import write_params_file
     from ..plots import write_overlay_grid_png
 

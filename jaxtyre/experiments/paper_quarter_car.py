@@ -76,6 +76,17 @@ class Settings:
 
 OPTION_FIELDS = {"fit": "fit", "speed": "speed_kmh", "duration": "duration", "models": "models"}
 
+#: the command line's options for this experiment: name -> (type, help); an option that
+#: another experiment also declares (`models`) shares its flag, the help texts joined by "; "
+OPTIONS = {
+    "models": (str, "paper-quarter-car: of rrt10, rrt8"),
+    "fit": (str, "paper-quarter-car: a paper-fit output folder (fitted_MODEL.toml; default out/paper-fit if it "
+                 "has them, else a small fit is run first)"),
+    "speed": (float, "paper-quarter-car: speed over both obstacles, km/h (default 20)"),
+    "duration": (float, "paper-quarter-car: simulated time, s (default 1.0)"),
+}
+assert set(OPTIONS) == set(OPTION_FIELDS)
+
 
 def _pos(name, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
@@ -297,7 +308,7 @@ def summary_dict(c: dict) -> dict:
 
 def run(out_dir: str, **options) -> dict:
     """Compute, then write paper_quarter_car.csv, traces_*.csv, paper_quarter_car.png and summary.json."""
-    from ..cli import write_csv, write_json, write_table
+    from ..io.results import write_csv, write_json, write_table
     from ..plots import write_overlay_grid_png
 
     t0 = time.perf_counter()

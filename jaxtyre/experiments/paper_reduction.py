@@ -31,6 +31,9 @@ SCENARIO = Scenario(model="rrt10", tyre="frey_ps2", rig="fixed-axle", road="clea
                     load=5778.0, duration=0.5)
 MODELS = (RRT10, RRT8, RRT7)
 
+#: the command line's options for this experiment (name -> (type, help)): none
+OPTIONS: dict = {}
+
 
 def compute(scn: Scenario = SCENARIO) -> dict:
     """Simulate the three models; features, comparisons and verdicts (no files)."""
@@ -73,7 +76,7 @@ def verdicts(c: dict) -> dict:
 
 def run(out_dir: str) -> dict:
     """Compute, then write paper_reduction.csv, paper_reduction.png and summary.json."""
-    from ..cli import write_json, write_table
+    from ..io.results import write_json, write_table
     from ..plots import write_model_comparison_png
 
     t0 = time.perf_counter()

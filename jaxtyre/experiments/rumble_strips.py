@@ -142,6 +142,10 @@ class Case:
 #: The 35 cases, depth-major in the order of the scenarios.md table.
 CASES = tuple(Case(d * 1e-3, v, seed_duration(v)) for d, row in zip(DEPTHS_MM, SPEEDS_KMH) for v in row)
 
+#: the command line's options for this experiment (name -> (type, help)): none (`run`'s keywords
+#: are for tests and scripts)
+OPTIONS: dict = {}
+
 # --------------------------------------------------------------------------
 # The van's front corner (choices, each with its reason; never tuned to accelerations)
 # --------------------------------------------------------------------------
@@ -646,7 +650,7 @@ def compute(cases: Sequence[Case] = CASES, uncertainty: bool = True, time_scale:
 
 def run(out_dir: str, cases: Sequence[Case] = CASES, uncertainty: bool = True, time_scale: float = 1.0) -> dict:
     """Compute, then write predictions.csv, uncertainty.csv, rumble_strips.png, rumble_traces.png, summary.json."""
-    from ..cli import write_json, write_table
+    from ..io.results import write_json, write_table
     from ..plots import write_rumble_png, write_rumble_traces_png
 
     t0 = time.perf_counter()

@@ -54,10 +54,10 @@ import math
 import jax
 import jax.numpy as jnp
 
+from ..constants import G  # m/s^2 (re-exported: other modules import it from here)
 from ..road.grid import interp_uniform
 from .flexring_params import MU_P_MAX, MU_P_MIN, MU_P_SLOPE, MU_V_DROP, MU_V_REF, FlexRingParams
 
-G = 9.81  # m/s^2
 WINDOW_FRACTION = 1.0 / 3.0  # of the belt, about its bottom, whose blocks may touch the road
 SIDEWALL_BLEND = 1e-3  # m, width of the sidewall's change from push to pull stiffness
 

@@ -61,9 +61,9 @@ from typing import NamedTuple
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..constants import G  # m/s^2 (re-exported: other modules import it from here)
 from ..params import TyreParams
 
-G = 9.81  # m/s^2
 TAU_SLIDE = 1.0e-4  # s, relaxation time of the sliding bristle (regularised Coulomb)
 TANGENTIAL_RATIO = 1.0 / 3.0  # bristle stiffness / normal contact stiffness (FTire's rule)
 
