@@ -3,7 +3,7 @@
     .venv/bin/python experiments/foundation_checks.py [OUT_DIR]
 
 Writes OUT_DIR/foundation_checks.json (default out/foundation-checks). Every number
-comes from the public entry points (`jaxtyre.scenario.simulate`, `jaxtyre.modes`).
+comes from the public entry points (`jaxtyre.scenario.simulate`, `jaxtyre.models.rigid_ring_modes`).
 """
 
 import json
@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 import jaxtyre  # noqa: F401
-from jaxtyre.modes import find, modes
+from jaxtyre.models.rigid_ring_modes import find, modes
 from jaxtyre.models.rigid_ring import MODELS
 from jaxtyre.scenario import Scenario, simulate
 from jaxtyre.simulate import Solver

@@ -1,7 +1,18 @@
 """jaxtyre: a differentiable in-plane tyre simulator in JAX.
 
-Float64 is switched on at import: stiffnesses span 1 to 1e8 and the
-identification loss compares forces of order 1e3 N to within 1e-3 N.
+```python
+import jax, jax.numpy as jnp, jaxtyre as jt
+b = jt.build(jt.Scenario(model="rrt10", tyre="frey_ps2", rig="fixed-axle", road="cleat",
+                         speed_kmh=10, load=5778, duration=0.5))
+tr = b()                                    # jt.Trace (SI), tr.ok
+peaks = jax.vmap(lambda v: b(speed_kmh=v).Fz.max())(jnp.array([10.0, 20.0, 40.0]))
+J = jt.jacobian(b, ["k_z", "k_vr"])         # d peak feature / d ln(param)
+res = jt.fit(b, [jt.Measurement(t, Fx, Fz)], free=["k_z", "k_vr"], population=16, generations=5)
+jt.modes(b)
+```
+
+Float64 is switched on at import (stiffnesses span 1 to 1e8 and the identification loss
+compares forces of order 1e3 N to within 1e-3 N); that is the only thing importing does.
 """
 
 import os as _os
@@ -18,5 +29,16 @@ import jax as _jax  # noqa: E402
 _jax.config.update("jax_enable_x64", _os.environ.get("JAXTYRE_FLOAT32", "0") != "1")
 
 from .params import TyreParams, QuarterCarParams, PARAM_NAMES, QUARTER_CAR_NAMES  # noqa: E402
+from .scenario import Scenario  # noqa: E402
+from .simulate import Trace  # noqa: E402
+from .model import AbstractTyreModel, Built, MODEL_NAMES, build, get_model, modes  # noqa: E402
+from .jacobian import Jacobian, jacobian  # noqa: E402
+from .measurement import Measurement, read_measurement  # noqa: E402
+from .fit import FitResult, fit  # noqa: E402
+from .tyres import TYRE_NAMES, tyre  # noqa: E402
 
-__all__ = ["TyreParams", "QuarterCarParams", "PARAM_NAMES", "QUARTER_CAR_NAMES"]
+__all__ = [
+    "AbstractTyreModel", "Built", "FitResult", "Jacobian", "MODEL_NAMES", "Measurement", "PARAM_NAMES",
+    "QUARTER_CAR_NAMES", "QuarterCarParams", "Scenario", "TYRE_NAMES", "Trace", "TyreParams", "build",
+    "fit", "get_model", "jacobian", "modes", "read_measurement", "tyre",
+]

@@ -155,7 +155,7 @@ def cmd_simulate(a) -> int:
 
 
 def cmd_modes(a) -> int:
-    from .modes import modes
+    from .models.rigid_ring_modes import modes
     from .models.rigid_ring import MODELS
     from .scenario import load_tyre, _positive
 
@@ -232,7 +232,6 @@ def cmd_fit(a) -> int:
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
                       progress=not a.no_progress)
-    _check_initial_fit(opts)
     r = run_fit(opts)
     out = _prepare_out(a.out)
     s = r["summary"]
@@ -253,21 +252,6 @@ def cmd_fit(a) -> int:
     print(f"fit {a.model}: loss {s['loss_initial']:.4g} -> {s['loss_search']:.4g} (search) -> {s['loss_final']:.4g}; "
           f"{s['evaluations']} evaluations, {s['wall_s']:.1f} s -> {out}")
     return 0
-
-
-def _check_initial_fit(opts) -> None:
-    """`SimulationFailed` naming the test file if a test's simulation fails at the initial parameters.
-
-    The search penalises members whose simulation fails (that is normal); a start that
-    fails is not, and is reported before the search spends its time.
-    """
-    from .fit import build_tests
-
-    for t in build_tests(opts):
-        b = t.built
-        tr = b.run(b.params, b.qc, b.road)
-        check_trace(tr.t, tr.Fx, tr.Fz, tr.ok, f"Tsit5, fixed step {b.dt:g} s",
-                    f"--measured {t.name} at the initial parameters")
 
 
 def _add_modes_args(p: argparse.ArgumentParser) -> None:

@@ -21,6 +21,7 @@ import jax
 import numpy as np
 
 from . import features as feat
+from .failure import check_trace
 from .identify import DEFAULT_FREE, Space, build_test, make_objective, population_evaluator, refine, search
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
@@ -85,24 +86,33 @@ def _positive_int(name, v, lo=1):
     return v
 
 
+ROAD_OPTION_NAMES = ("height", "length", "bevel", "depth", "width", "period", "count")
+
+
+def test_scenario(base: Scenario, t, own: dict, where: str) -> Scenario:
+    """The scenario of one measured test: `base` with the test's own options (`own`, names as
+    the command line's) and its duration and sample rate from its times `t` (s)."""
+    t = np.asarray(t, dtype=float)
+    rate = 1.0 / float(np.median(np.diff(t)))
+    kw = {"speed_kmh": own.get("speed", base.speed_kmh), "load": own.get("load", base.load),
+          "rig": own.get("rig", base.rig), "road": own.get("road", base.road),
+          "duration": own.get("duration", float(t[-1])), "t_obstacle": own.get("t_obstacle", base.t_obstacle),
+          "sample_rate": rate}
+    road_opts = dict(base.road_options)
+    road_opts.update({k: v for k, v in own.items() if k in ROAD_OPTION_NAMES})
+    scn = dataclasses.replace(base, road_options=tuple(sorted(road_opts.items())), **kw)
+    if scn.duration < float(t[-1]) - 1e-12:
+        raise ValueError(f"{where}: duration {scn.duration:g} s is shorter than the measurement ({float(t[-1]):g} s)")
+    return scn
+
+
 def build_tests(opts: FitOptions):
     tests = []
     for arg in opts.measured:
         path, own = parse_measured_arg(arg)
         data = read_measured(path)
-        t = data["t_s"]
-        rate = 1.0 / float(np.median(np.diff(t)))
-        kw = {"speed_kmh": own.get("speed", opts.scenario.speed_kmh), "load": own.get("load", opts.scenario.load),
-              "rig": own.get("rig", opts.scenario.rig), "road": own.get("road", opts.scenario.road),
-              "duration": own.get("duration", float(t[-1])), "t_obstacle": own.get("t_obstacle", opts.scenario.t_obstacle),
-              "sample_rate": rate}
-        road_opts = dict(opts.scenario.road_options)
-        road_opts.update({k: v for k, v in own.items() if k in ("height", "length", "bevel", "depth", "width", "period", "count")})
-        scn = dataclasses.replace(opts.scenario, road_options=tuple(sorted(road_opts.items())), **kw)
-        if scn.duration < float(t[-1]) - 1e-12:
-            raise ValueError(f"--measured {arg}: duration {scn.duration:g} s is shorter than the measurement ({float(t[-1]):g} s)")
-        b = build(scn)
-        tests.append(build_test(path, b, t, data["Fx_N"], data["Fz_N"]))
+        b = build(test_scenario(opts.scenario, data["t_s"], own, f"--measured {arg}"))
+        tests.append(build_test(path, b, data["t_s"], data["Fx_N"], data["Fz_N"]))
     if not tests:
         raise ValueError("--measured: at least one measured test is needed")
     return tests
@@ -111,14 +121,29 @@ def build_tests(opts: FitOptions):
 def run_fit(opts: FitOptions) -> dict:
     """Run the identification; returns everything the CLI writes (see cli.cmd_fit)."""
     t0 = time.perf_counter()
+    check_counts(opts)
+    return fit_tests(build_tests(opts), opts, t0)
+
+
+def check_counts(opts: FitOptions) -> None:
     _positive_int("population", opts.population, 2)
     _positive_int("generations", opts.generations, 0)
     _positive_int("refine-steps", opts.refine_steps, 0)
-    tests = build_tests(opts)
+
+
+def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
+    """The identification over built tests (`identify.Test`s): search, refinement, report.
+
+    Every test's `built` is a `model.Built` of one model; `opts.free` are checked by it
+    (names the model lacks or removes are dropped when they are the defaults).
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    model = tests[0].built.model
     base = tests[0].built.params
-    cfg = tests[0].built.cfg
-    free = tuple(n for n in opts.free if n not in cfg.removed)
-    space = Space.make(base, free, opts.bounds)
+    removed = set(getattr(model, "couplings", None).removed) if hasattr(model, "couplings") else set()
+    free = tuple(n for n in opts.free if n not in removed)
+    check = None if hasattr(model, "couplings") else model.check_free  # the rigid ring keeps its own rules
+    space = Space.make(base, free, opts.bounds, check=check)
     # one compiled evaluator for everything exact: it returns each member's forces too
     exact = make_objective(tests, space, base, opts.loss, with_forces=True)
     evaluate = population_evaluator(exact, opts.population)
@@ -130,6 +155,9 @@ def run_fit(opts: FitOptions) -> dict:
         return float(np.asarray(losses)[0]), jax.tree_util.tree_map(lambda x: np.asarray(x)[0], forces)
 
     loss_initial, forces_initial = evaluate_one(u0)
+    for t, (fx, fz, ok) in zip(tests, forces_initial):  # members may fail; the start may not
+        check_trace(t.target.t, fx, fz, ok, f"{t.built.info_dict['solver']}, step {t.built.dt:g} s",
+                    f"--measured {t.name} at the initial parameters")
     t_setup = time.perf_counter()
     meta = {"measured": list(opts.measured), "free": list(free), "loss": opts.loss, "model": opts.scenario.model,
             "tyre": opts.scenario.tyre, "generations_total": opts.generations}
@@ -158,8 +186,7 @@ def run_fit(opts: FitOptions) -> dict:
         u_final, loss_final, forces_final = refined.u, refined.loss, refined.aux
     if forces_final is None:  # a finished search resumed: its best member's forces were not kept
         _, forces_final = evaluate_one(u_final)
-    p_final = space.to_params(u_final, base)
-    p_final = type(base)(**{n: float(v) for n, v in p_final.to_dict().items()})
+    p_final = jax.tree_util.tree_map(float, space.to_params(u_final, base))  # plain floats
 
     per_test = []
     for t, (fx, fz, ok), (fx0, fz0, _) in zip(tests, forces_final, forces_initial):
@@ -177,7 +204,7 @@ def run_fit(opts: FitOptions) -> dict:
         })
     wall = time.perf_counter() - t0
     return {
-        "params": p_final, "qc": tests[0].built.qc, "free": free, "space": space, "base": base,
+        "params": p_final, "free": free, "space": space, "base": base,
         "history": res.history, "refine_history": refined.history if refined else [],
         "tests": per_test,
         "summary": {
@@ -194,3 +221,69 @@ def run_fit(opts: FitOptions) -> dict:
             "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search, "wall_s": wall,
         },
     }
+
+
+# ----------------------------------------------------------------------------- the Python API
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FitResult:
+    """What `fit` found: `params` (the fitted pytree), `loss` (exact, final), `loss_initial`,
+    `history` (one dict per generation and refinement step: phase 0 search / 1 refinement,
+    step, best_loss, mean_loss, diverged, wall_s), `free`, `summary` (as the CLI's
+    summary.json) and `tests` (per test: features, NRMSE, traces)."""
+
+    params: object
+    loss: float
+    loss_initial: float
+    history: list
+    free: tuple
+    summary: dict
+    tests: list
+
+
+def fit(b, measurements, free=None, population: int = 64, generations: int = 20, refine_steps: int = 50,
+        seed: int = 0, *, loss: str = "both", bounds: Optional[dict] = None, algorithm: str = "cma-es",
+        lr: float = 3e-3, refine_patience: int = 10, checkpoint: Optional[str] = None, resume: bool = False,
+        progress: bool = False) -> FitResult:
+    r"""Identify `free` parameters of the built test `b`'s model from `measurements`.
+
+    Each `jaxtyre.Measurement` is simulated with `b`'s scenario at its own speed, load and
+    options (`b` itself where they agree), over its duration and sample rate. The search
+    (evosax CMA-ES or GA, `population` x `generations`, vmapped and sharded over the JAX
+    devices) runs in normalised log coordinates; `refine_steps` of Adam (optax) on the
+    smoothed loss follow. `free` defaults to the model's `default_free()`. Same engine as
+    `jaxtyre fit` (see `docs/identification.md`); the result is bitwise reproducible for a seed.
+    """
+    from .identify import build_test
+    from .measurement import Measurement
+
+    t0 = time.perf_counter()
+    measurements = list(measurements)
+    if not measurements:
+        raise ValueError("measurements: at least one Measurement is needed")
+    tests = []
+    for i, m in enumerate(measurements):
+        if not isinstance(m, Measurement):
+            raise ValueError(f"measurements[{i}] is a {type(m).__name__}, not a jaxtyre.Measurement")
+        own = dict(m.options)
+        if m.speed_kmh is not None:
+            own["speed"] = m.speed_kmh
+        if m.load is not None:
+            own["load"] = m.load
+        scn = test_scenario(b.scenario, m.t, own, f"measurements[{i}] ({m.name})")
+        bm = b if scn == b.scenario else build(scn)
+        tests.append(build_test(m.name, bm, m.t, m.Fx, m.Fz))
+    free = tuple(b.model.default_free() if free is None else free)
+    opts = FitOptions(measured=tuple(m.name for m in measurements), scenario=b.scenario, free=free, bounds=bounds,
+                      population=population, generations=generations, refine_steps=refine_steps, seed=seed,
+                      algorithm=algorithm, loss=loss, lr=lr, refine_patience=refine_patience,
+                      checkpoint=checkpoint, resume=resume, progress=progress)
+    check_counts(opts)
+    r = fit_tests(tests, opts, t0)
+    rows = [dict(phase=0, step=int(g), best_loss=float(best), mean_loss=float(mean), diverged=int(div), wall_s=float(w))
+            for g, best, mean, div, w in r["history"]]
+    rows += [dict(phase=1, step=int(k), best_loss=float(best), mean_loss=float("nan"), diverged=0, wall_s=float("nan"))
+             for k, best in r["refine_history"]]
+    s = r["summary"]
+    return FitResult(r["params"], float(s["loss_final"]), float(s["loss_initial"]), rows, tuple(r["free"]), s,
+                     r["tests"])

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .constants import G
 from .flexring_sim import RigSpec, make_flex_simulator, rolling_start, stable_step, to_trace
 from .models.flexring import ContactRoad
 from .models.flexring_static import contact_length, longest_step, static_solve
@@ -63,7 +64,7 @@ def build_flex(scn: Scenario):
         if m_rim <= 0:
             raise ValueError(f"m_unsprung = {float(qc.m_unsprung):g} kg must exceed the belt mass ({p.belt_mass:g} kg)")
         rig = RigSpec(True, V, m_rim, float(qc.m_body), float(qc.k_susp), float(qc.c_susp))
-        static_load = (m_rim + float(qc.m_body)) * 9.81
+        static_load = (m_rim + float(qc.m_body)) * G
     else:
         rig = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
         static_load = scn.load

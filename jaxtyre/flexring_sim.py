@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -52,6 +53,24 @@ class RigSpec(NamedTuple):
     m_body: float  # kg (quarter car)
     k_susp: float
     c_susp: float
+
+
+class FlexRig(eqx.Module):
+    """The rig as pytree leaves (SI): what `RigSpec` holds, plus the load and the start.
+
+    `quarter_car` is static (it selects the equations); everything else may be traced, so
+    a speed or a suspension sweeps under `jax.vmap`.
+    """
+
+    quarter_car: bool = eqx.field(static=True)
+    speed: float  # m/s
+    m_rim: float  # kg
+    m_body: float  # kg
+    k_susp: float  # N/m
+    c_susp: float  # N s/m
+    load: float  # N, static load on the rim (fixed axle: the test's; quarter car: (m_rim + m_body) g)
+    x_start: float  # m, rim position at t = 0
+    z_road0: float  # m, road height there
 
 
 class FlexState(NamedTuple):
@@ -126,13 +145,14 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
     h = interval / k
     n = n_coords(p)
 
-    def run(p, road, q0, qd0):
-        M = masses(p, rig.m_rim, rig.m_body)
-        free = free_mask(p, rig)
+    def run(p, road, q0, qd0, rig_data=None):
+        rig_ = rig if rig_data is None else rig_data  # leaves (speed, masses, suspension) at call time
+        M = masses(p, rig_.m_rim, rig_.m_body)
+        free = free_mask(p, rig_)
 
         def accel(q, qd, x_tip):
             f = tyre_forces(p, road, q, qd, x_tip, h)
-            total = f.Q + external_forces(p, rig, q, qd, q0)
+            total = f.Q + external_forces(p, rig_, q, qd, q0)
             return free * total / M, f
 
         x_tip0 = strains(p, road, q0).x_tip
@@ -153,13 +173,13 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
             out = FlexOutput(
                 Fx=s.Q[RIM_X], Fz=s.Q[RIM_Z], Fz_road=s.f_road,
                 z_rim=s.q[RIM_Z], az_rim=s.a[RIM_Z], z_body=s.q[BODY_Z], az_body=s.a[BODY_Z],
-                x_rim=s.q[RIM_X], energy=energy(p, rig, road, s.q, s.qd, q0) - s.work,
+                x_rim=s.q[RIM_X], energy=energy(p, rig_, road, s.q, s.qd, q0) - s.work,
             )
             return s, (out, s.q) if return_states else (out, None)
 
         s0 = FlexState(q0, qd0, a0, f0.x_tip, f0.Q, jnp.sum(f0.f_n), jnp.zeros(()))
         out0 = FlexOutput(f0.Q[RIM_X], f0.Q[RIM_Z], jnp.sum(f0.f_n), q0[RIM_Z], a0[RIM_Z], q0[BODY_Z], a0[BODY_Z],
-                          q0[RIM_X], energy(p, rig, road, q0, qd0, q0))
+                          q0[RIM_X], energy(p, rig_, road, q0, qd0, q0))
         _, (outs, qs) = jax.lax.scan(sample, s0, None, length=len(ts) - 1)
         outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([jnp.atleast_1d(a), b]), out0, outs)
         if return_states:

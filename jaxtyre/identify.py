@@ -87,8 +87,10 @@ class Space:
     hi: np.ndarray  # ln upper bounds
 
     @staticmethod
-    def make(base: TyreParams, names, bounds: Optional[dict] = None) -> "Space":
-        names = check_free(names)
+    def make(base, names, bounds: Optional[dict] = None, check: Optional[Callable] = None) -> "Space":
+        """The space of `names` around `base` (any parameter pytree with `.replace`);
+        `check(names)` validates the names (default: the rigid ring's `check_free`)."""
+        names = (check_free if check is None else check)(names)
         bounds = dict(bounds or {})
         for n in bounds:
             if n not in names:
@@ -146,13 +148,12 @@ class Test:
     """One measured test: its built scenario (simulator, road, rig) and its target."""
 
     name: str
-    built: object  # scenario.Built
+    built: object  # model.Built
     target: Target
 
-    def forces(self, p: TyreParams, forward_mode: bool = False):
+    def forces(self, p, forward_mode: bool = False):
         """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag."""
-        b = self.built
-        tr = (b.run_fwd if forward_mode else b.run)(p, b.qc, b.road)
+        tr = self.built(p, mode="forward" if forward_mode else "reverse")
         fx = jnp.interp(self.target.t, tr.t, tr.Fx)
         fz = jnp.interp(self.target.t, tr.t, tr.Fz)
         return fx, fz, tr.ok
@@ -448,5 +449,5 @@ def build_test(name: str, built, t, fx, fz) -> Test:
     """A `Test` from a built scenario and the measured samples."""
     from .features import windows
 
-    win = windows(t, built.road, built.rig.x_start, built.rig.speed)
+    win = windows(t, built.feature_road, built.x_start, built.speed)
     return Test(name, built, make_target(t, fx, fz, win))

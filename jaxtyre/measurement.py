@@ -9,8 +9,10 @@ On the command line a test may carry its own rig options after an `@`:
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
+from typing import Optional
 
 import numpy as np
 
@@ -74,3 +76,60 @@ def parse_measured_arg(arg: str) -> tuple[str, dict]:
             except ValueError:
                 raise ValueError(f"--measured {arg!r}: {key} = {val!r} is not a {TEST_OPTIONS[key].__name__}") from None
     return path, opts
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Measurement:
+    r"""One measured test as arrays: time `t` (s), `Fx`, `Fz` (N, ISO 8855 on the axle), and the
+    test's own conditions where they differ from the scenario it is fitted with.
+
+    | field | unit | meaning |
+    |---|---|---|
+    | `t`, `Fx`, `Fz` | s, N, N | samples; `t` strictly increasing from >= 0, at least 10 |
+    | `speed_kmh`, `load` | km/h, N | the test's speed and static load (None: the scenario's) |
+    | `options` | - | other per-test options (`rig`, `road`, `t_obstacle`, road options) |
+    | `name` | - | a label for reports |
+    """
+
+    t: np.ndarray
+    Fx: np.ndarray
+    Fz: np.ndarray
+    speed_kmh: Optional[float] = None
+    load: Optional[float] = None
+    options: tuple = ()
+    name: str = "measurement"
+
+    def __post_init__(self):
+        cols = {}
+        for field in ("t", "Fx", "Fz"):
+            a = np.asarray(getattr(self, field), dtype=float)
+            if a.ndim != 1:
+                raise ValueError(f"Measurement.{field} must be 1-D (shape {a.shape})")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"Measurement.{field} must be finite everywhere")
+            cols[field] = a
+        n = cols["t"].size
+        if cols["Fx"].size != n or cols["Fz"].size != n:
+            raise ValueError(f"Measurement: t, Fx, Fz must have one length (got {n}, {cols['Fx'].size}, {cols['Fz'].size})")
+        if n < 10:
+            raise ValueError(f"Measurement.t has {n} samples; at least 10 are needed")
+        if cols["t"][0] < 0 or np.any(np.diff(cols["t"]) <= 0):
+            raise ValueError("Measurement.t must start at t >= 0 and increase strictly")
+        for k, v in (("speed_kmh", self.speed_kmh), ("load", self.load)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"Measurement.{k} = {v!r} must be a finite number > 0")
+        for field, a in cols.items():
+            object.__setattr__(self, field, a)
+        object.__setattr__(self, "options", tuple(sorted(dict(self.options).items())))
+
+
+def read_measurement(path: str, **options) -> Measurement:
+    """A measured CSV (`t_s, Fx_N, Fz_N`) as a `Measurement`; `options` as the command line's
+    `@key=value` (`speed`, `load`, `rig`, `road`, `t_obstacle`, road options)."""
+    for k in options:
+        if k not in TEST_OPTIONS:
+            raise ValueError(f"read_measurement: option {k!r} is not one of {', '.join(TEST_OPTIONS)}")
+    d = read_measured(path)
+    opts = dict(options)
+    speed, load = opts.pop("speed", None), opts.pop("load", None)
+    return Measurement(d["t_s"], d["Fx_N"], d["Fz_N"], speed, load, tuple(opts.items()), os.path.basename(path))

@@ -42,6 +42,7 @@ STABLE_LAMBDA_DT = 2.5
 MAX_STEPS = 5_000_000  # integration steps in one run (--duration / --dt)
 MAX_SAMPLES = 1_000_000  # output samples in one run (--duration * --sample-rate)
 MAX_ROAD_SAMPLES = 20_000_000  # road grid samples (as road.profiles.MAX_SAMPLES)
+SPEED_RANGE_FACTOR = 4.0  # a built test runs at up to this many times its speed (road length)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,10 +61,17 @@ class Scenario:
     dt: Optional[float] = None
     segments: int = 100  # flexring only: belt segments
     blocks: int = 5  # flexring only: tread blocks per segment
+    max_speed_kmh: Optional[float] = None  # fastest speed b(speed_kmh=...) may take (default 4 x speed_kmh)
 
     @property
     def speed(self) -> float:
         return self.speed_kmh / 3.6
+
+    @property
+    def speed_range_kmh(self) -> tuple[float, float]:
+        """(slowest, fastest) speed a built test may run at (km/h): `speed_kmh` to `max_speed_kmh`."""
+        hi = SPEED_RANGE_FACTOR * self.speed_kmh if self.max_speed_kmh is None else self.max_speed_kmh
+        return float(self.speed_kmh), float(max(hi, self.speed_kmh))
 
 
 def _positive(name, v, allow_zero=False):
@@ -179,6 +187,27 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None,
     return p, qc
 
 
+def speed_range(scn: Scenario, p: TyreParams, profile_end: Optional[float] = None,
+                x_start: Optional[float] = None) -> tuple[float, float]:
+    """(slowest, fastest) speed (km/h) the built test serves: `Scenario.speed_range_kmh`, the
+    default's top lowered to what the road can hold (a built-in road's sample limit; a road
+    file's end, given as `profile_end` with the wheel's `x_start`)."""
+    lo, hi = scn.speed_range_kmh
+    if profile_end is not None:
+        fits = 3.6 * (profile_end - x_start) / scn.duration
+    else:
+        t_obs = scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle
+        reach = float(p.a_e) + float(p.l_s) + 0.05
+        fits = 3.6 * (MAX_ROAD_SAMPLES * roads.DEFAULT_DX / 2.0 - reach) / max(t_obs, scn.duration - t_obs, 1e-12)
+    if hi > fits:
+        if scn.max_speed_kmh is not None:
+            raise ValueError(f"max_speed_kmh = {scn.max_speed_kmh:g} km/h over duration {scn.duration:g} s needs more "
+                             f"road than the {'file' if profile_end is not None else 'sample limit'} holds "
+                             f"(at most {fits:.4g} km/h)")
+        hi = max(fits, lo)
+    return lo, hi
+
+
 def build_road(scn: Scenario, p: TyreParams):
     """Profile, effective road, and the wheel's start position (m) and road height there."""
     opts = dict(scn.road_options)
@@ -200,6 +229,8 @@ def build_road(scn: Scenario, p: TyreParams):
                 f"--speed = {scn.speed_kmh:g} km/h over --duration {scn.duration:g} s needs {2 * (travel + reach):.4g} m "
                 f"of road, {n_road:.3g} samples at {roads.DEFAULT_DX:g} m (at most {MAX_ROAD_SAMPLES:.3g}): "
                 f"lower the speed or the duration")
+        # the road serves every speed of the range
+        travel = max(travel, speed_range(scn, p)[1] / 3.6 * max(t_obs, scn.duration - t_obs))
         profile = roads.build(scn.road, x_ref=0.0, margin=travel + reach, **opts)
         x_start = -scn.speed * t_obs
         z_start = 0.0
@@ -226,21 +257,6 @@ def build_road(scn: Scenario, p: TyreParams):
     return profile, eff, x_start, z_start
 
 
-@dataclasses.dataclass
-class Built:
-    scenario: Scenario
-    params: TyreParams
-    qc: Optional[QuarterCarParams]
-    cfg: Couplings
-    rig: object
-    profile: object
-    road: object
-    run: object  # jitted simulator (reverse-mode differentiable)
-    run_fwd: object  # the same, differentiable in forward mode (jax.jvp / jax.jacfwd)
-    dt: float  # s, integration step
-    t_start: float  # s, the integration starts here (the wheel rests until then)
-
-
 def check_common(scn: Scenario) -> None:
     """The checks every model shares: rig name, speed, load, duration, sample rate."""
     if scn.rig not in RIG_NAMES:
@@ -249,31 +265,21 @@ def check_common(scn: Scenario) -> None:
     _positive("load", scn.load)
     _positive("duration", scn.duration)
     _positive("sample-rate", scn.sample_rate)
+    if scn.max_speed_kmh is not None:
+        v = _positive("max_speed_kmh", scn.max_speed_kmh)
+        if v < scn.speed_kmh:
+            raise ValueError(f"max_speed_kmh = {v:g} must be >= speed_kmh = {scn.speed_kmh:g}")
     if scn.duration > 60:
         raise ValueError(f"--duration = {scn.duration:g} s must be <= 60 s")
 
 
-def build(scn: Scenario) -> Built:
-    """Validate a scenario and build everything a simulation needs (not yet compiled)."""
-    if scn.model not in MODELS:
-        raise ValueError(f"--model {scn.model!r} is unknown here: choose one of {', '.join(MODELS)}")
-    check_common(scn)
-    p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
-    if scn.rig == "quarter-car" and qc is None:
-        raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, k_susp, c_susp, m_unsprung in --params")
-    if scn.rig == "quarter-car" and qc.m_unsprung <= float(p.m_ring + p.m_tread):
-        raise ValueError(f"m_unsprung = {qc.m_unsprung:g} kg must exceed the tyre's ring + tread mass ({float(p.m_ring + p.m_tread):g} kg)")
-    cfg = MODELS[scn.model]
-    dt = check_step(scn, p, cfg)
-    profile, eff, x_start, z_start = build_road(scn, p)
-    rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
-    solver = Solver(dt=dt)
-    t_start = quiet_until(eff, x_start, scn.speed, scn.duration)
-    run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, t_start=t_start))
-    run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver,
-                                     adjoint=diffrax.ForwardMode(), t_start=t_start))
-    return Built(scn, p, qc if scn.rig == "quarter-car" else None, cfg, rig, profile, eff, run, run_fwd,
-                 dt, t_start)
+def build(scn: Scenario):
+    """Validate a scenario and build it with its model: a `jaxtyre.model.Built` (compiled on first call)."""
+    from .model import MODEL_NAMES, get_model
+
+    if scn.model not in MODEL_NAMES:
+        raise ValueError(f"--model {scn.model!r} is unknown here: choose one of {', '.join(MODEL_NAMES)}")
+    return get_model(scn.model).build(scn)
 
 
 QUIET_MARGIN = 0.005  # s, integration starts this long before the road first changes

@@ -94,7 +94,7 @@ model's peak-to-peak there ($\mathrm{NRMSE}_{F_x}, \mathrm{NRMSE}_{F_z} \le 0.05
 ## Modal sensitivity (`modal_sensitivity`)
 
 $\partial f_m / \partial\ln\theta_i$ (Hz per unit $\ln\theta$) of the natural frequencies of
-`jaxtyre.modes.modes` (unloaded and loaded), by central differences in $\ln\theta$
+`jaxtyre.models.rigid_ring_modes.modes` (unloaded and loaded), by central differences in $\ln\theta$
 (step $10^{-3}$) on the eigen-analysis; a mode is matched by name (the motion carrying
 most of its kinetic energy), the closest frequency among modes of that name.
 """
@@ -114,7 +114,7 @@ import numpy as np
 
 from .features import FEATURE_NAMES, Windows, exact_features, windows as feature_windows_of
 from .models.rigid_ring import ROTATION, Couplings
-from .modes import modes
+from .models.rigid_ring_modes import modes
 from .params import CAM_NAMES, COUPLING_NAMES, GEOMETRY_NAMES, PARAM_NAMES, TyreParams
 from .simulate import Solver, make_simulator, sample_times
 

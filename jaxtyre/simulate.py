@@ -65,10 +65,12 @@ def sample_times(duration: float, sample_rate: float):
 def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE,
                    solver: Solver = Solver(), initial=None, return_states: bool = False,
                    adjoint=None, t_start: float = 0.0):
-    """Build `run(p, qc, road) -> Trace` for a rig, a model configuration and a solver.
+    """Build `run(p, qc, road, rig_data=None) -> Trace` for a rig, a model configuration and a solver.
 
     `p`: `TyreParams`; `qc`: `QuarterCarParams` or None (fixed axle); `road`: the
-    `EffectiveRoad` tables. Pure and traceable: jit, vmap and grad it.
+    `EffectiveRoad` tables; `rig_data`: a rig of the same kind as `rig` whose leaves (speed,
+    load, start position) replace `rig`'s at call time (default: `rig` itself). Pure and
+    traceable: jit, vmap and grad it over any of them.
     `initial(p, qc) -> (State, Setup)` replaces the rig's static start (tests use it);
     with `return_states` the function returns `(Trace, states)`.
     `t_start` (s): integrate from the first output sample at or after it, holding the
@@ -83,19 +85,18 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
     ts = sample_times(duration, sample_rate)
     i0 = min(int(np.searchsorted(np.asarray(ts), t_start)), len(ts) - 2) if t_start > 0 else 0
     t0 = float(np.asarray(ts)[i0])
-    start = rig.initial if initial is None else initial
-
-    def run(p, qc, road) -> Trace:
+    def run(p, qc, road, rig_data=None) -> Trace:
+        r = rig if rig_data is None else rig_data  # the rig's speed, load, start: leaves
         p = cfg.apply(p)
-        y0, setup = start(p, qc)
+        y0, setup = (r.initial if initial is None else initial)(p, qc)
 
         # Integrate one flat vector rather than a pytree of 16 scalars: the solver's stage
         # arithmetic is then a handful of vector ops instead of 16x as many scalar ones.
         y0_flat, unravel = ravel_pytree(y0)
 
         def vector_field(t, v, args):
-            p_, road_, setup_, qc_ = args
-            dy, _ = rig.rhs(t, unravel(v), p_, cfg, road_, setup_, qc_)
+            p_, road_, setup_, qc_, r_ = args
+            dy, _ = r_.rhs(t, unravel(v), p_, cfg, road_, setup_, qc_)
             return ravel_pytree(dy)[0]
 
         term = diffrax.ODETerm(vector_field)
@@ -107,7 +108,7 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
             max_steps = solver.max_steps
         sol = diffrax.diffeqsolve(
             term, diffrax.Tsit5(scan_kind=solver.scan_kind), t0, duration, solver.dt, y0_flat,
-            args=(p, road, setup, qc),
+            args=(p, road, setup, qc, r),
             saveat=diffrax.SaveAt(ts=ts[i0:]), stepsize_controller=controller,
             max_steps=max_steps, throw=False,
             adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
@@ -116,7 +117,7 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
         if i0:
             flat = jnp.concatenate([jnp.broadcast_to(y0_flat, (i0,) + y0_flat.shape), flat])
         ys = jax.vmap(unravel)(flat)
-        trace = _outputs(rig, cfg, p, qc, road, setup, ts, ys, sol.result == diffrax.RESULTS.successful)
+        trace = _outputs(r, cfg, p, qc, road, setup, ts, ys, sol.result == diffrax.RESULTS.successful)
         return (trace, ys) if return_states else trace
 
     return run

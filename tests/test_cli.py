@@ -405,7 +405,7 @@ def test_bad_input_leaves_existing_out_alone(case, tmp_path):
 def test_step_limit_is_the_linearised_tyres_fastest_mode():
     """The dt rule: |lambda_max| dt <= 2.5, lambda_max from the loaded linearisation (as jaxtyre.modes has it)."""
     from jaxtyre.models.rigid_ring import MODELS, TAU_SLIDE
-    from jaxtyre.modes import linearise
+    from jaxtyre.models.rigid_ring_modes import linearise
     from jaxtyre.scenario import STABLE_LAMBDA_DT, Scenario, check_step, fastest_rate
     from jaxtyre.tyres import tyre
 

@@ -28,9 +28,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from .models.rigid_ring import ROTATION, Couplings
-from .params import TyreParams
-from .rigs import FixedAxle
+from ..params import TyreParams
+from ..rigs import FixedAxle
+from .rigid_ring import ROTATION, Couplings
 
 # Kinetic-energy carriers: state field -> (label, mass attribute).
 _CARRIERS = {

@@ -1,0 +1,245 @@
+r"""The one model interface: `AbstractTyreModel`, the `Built` test it makes, and the registry.
+
+Every tyre model (the rigid ring RRT10/RRT8/RRT7, the flexible ring, any later one)
+implements [`AbstractTyreModel`][], an abstract `equinox.Module`, and is reached only
+through it: fit, sensitivity, modes, the command line and the experiments never ask which
+model they hold. A model supplies
+
+| method | what it gives |
+|---|---|
+| `default_params(scn)` | its parameter pytree for the scenario's tyre at its load (and the quarter car's, if any) |
+| `road_for(scn, profile, params)` | the road representation it needs (the cams' effective road, or the profile itself) |
+| `start(b, params, rig)` | the static (or steady-rolling) state on the rig |
+| `stable_step(scn, params, rig, road)` | the integration step it survives |
+| `solve(b, params, rig, mode)` | the solve to a [`Trace`][jaxtyre.simulate.Trace] |
+| `build(scn)` | all of the above, validated, as a [`Built`][] |
+| `modes(b)` | natural frequencies, damping and labels of the linearised model |
+
+**Runtime data are leaves.** A `Built` holds the parameters, the rig (speed $V$ m/s,
+load N, start position) and the road as pytree leaves, never as closed-over constants, so
+`jax.vmap` maps over any of them: `jax.vmap(lambda v: b(speed_kmh=v).Fz.max())(speeds)`
+is one compiled, vectorised solve. Everything static (the step, the output grid, the
+couplings) sits in static fields: one compilation per shape.
+
+**Speeds.** `b(speed_kmh=v)` re-derives the rig at speed `v` inside the trace: the start
+position ($x_0 = -V t_\mathrm{obstacle}$ for a built-in obstacle) and the rolling start.
+The road is built long enough for `Scenario.max_speed_kmh` (default four times
+`speed_kmh`), and the integration may skip the flat lead-in only where that holds for
+the slowest speed, `speed_kmh`: a call outside `[speed_kmh, max_speed_kmh]` returns a
+trace with `ok = False`.
+
+**Differentiation.** `b(params)` is differentiable in reverse mode (`jax.grad`,
+`jax.jacrev`); `b(params, mode="forward")` in forward mode (`jax.jvp`, `jax.jacfwd`).
+The rigid ring solves with diffrax, whose checkpointed adjoint is reverse-only and whose
+`ForwardMode` forward-only; the flexible ring's `lax.scan` takes either (`mode` is then
+ignored).
+
+Adding a model = one module under `models/` and one entry in `MODELS` below.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, Callable, Optional
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .constants import KMH
+from .simulate import Trace
+
+__all__ = ["AbstractTyreModel", "Built", "Trace", "MODEL_NAMES", "get_model", "build", "modes"]
+
+DIFF_MODES = ("reverse", "forward")
+
+
+class Built(eqx.Module):
+    r"""A test ready to run: model, scenario, parameters, rig and road, and the compiled solve.
+
+    Call it: `b()` runs the scenario as built; `b(params)` another parameter set (same
+    compiled function); `b(speed_kmh=v)` another speed (a JAX value: vmap it);
+    `b(params, mode="forward")` the forward-mode differentiable solve. Returns a `Trace`
+    (SI: t s, x m, Fx N, Fz N, ...; `ok` False where the solve failed).
+
+    | field | meaning |
+    |---|---|
+    | `model` | the `AbstractTyreModel` (static) |
+    | `scenario` | the validated `Scenario` (static) |
+    | `params` | the model's parameter pytree (`TyreParams`, `FlexRingParams`, ...) |
+    | `rig` | the rig data: speed (m/s), load (N), start position (m): pytree leaves |
+    | `road` | the road representation the model needs (pytree) |
+    | `profile` | the road profile itself (m) |
+    | `feature_road` | the cams' effective road: where the road is not flat (feature windows) |
+    | `extra` | what else the model needs at run time (quarter car, start shape ...) |
+    | `dt` | s, integration step; `t_start` s, integration starts here |
+    | `solver` | the model's compiled solve functions (static) |
+    | `info` | static facts of the build (tuple of (name, value)) |
+    """
+
+    model: "AbstractTyreModel" = eqx.field(static=True)
+    scenario: Any = eqx.field(static=True)
+    params: Any
+    rig: Any
+    road: Any
+    profile: Any
+    feature_road: Any
+    extra: Any
+    dt: float = eqx.field(static=True)
+    t_start: float = eqx.field(static=True)
+    solver: Any = eqx.field(static=True)
+    info: tuple = eqx.field(static=True, default=())
+
+    def __call__(self, params=None, *, speed_kmh=None, mode: str = "reverse") -> Trace:
+        if mode not in DIFF_MODES:
+            raise ValueError(f"mode = {mode!r} must be one of {', '.join(DIFF_MODES)}")
+        p = self.params if params is None else params
+        rig = self.rig if speed_kmh is None else self.rig_at(speed_kmh)
+        tr = self.model.solve(self, p, rig, mode)
+        if speed_kmh is not None:
+            v = jnp.asarray(speed_kmh, dtype=float)
+            lo, hi = self.speed_range_kmh
+            inside = (v >= lo * (1 - 1e-12)) & (v <= hi * (1 + 1e-12))
+            tr = tr._replace(ok=tr.ok & inside)
+        return tr
+
+    def rig_at(self, speed_kmh):
+        """The rig at another speed (km/h; may be a JAX value)."""
+        return self.model.rig_at(self, jnp.asarray(speed_kmh, dtype=float) * KMH)
+
+    @property
+    def speed_range_kmh(self) -> tuple[float, float]:
+        """Speeds `b(speed_kmh=...)` may take (km/h); see the module docstring."""
+        return dict(self.info)["speed_range_kmh"]
+
+    @property
+    def info_dict(self) -> dict:
+        """`info` as a dict."""
+        return dict(self.info)
+
+    @property
+    def x_start(self) -> float:
+        """m, the wheel centre's position at t = 0 (as built)."""
+        return float(self.rig.x_start)
+
+    @property
+    def speed(self) -> float:
+        """m/s, the forward speed as built."""
+        return float(self.rig.speed)
+
+    # --- the rigid ring's solve functions by their older names (sensitivity, experiments)
+    @property
+    def run(self):
+        """Rigid ring: the jitted `run(p, qc, road) -> Trace` (reverse mode) at the built rig."""
+        return self.solver.run
+
+    @property
+    def run_fwd(self):
+        """Rigid ring: as `run`, forward-mode differentiable."""
+        return self.solver.run_fwd
+
+    @property
+    def qc(self):
+        """Rigid ring: the quarter car's parameters (None on the fixed axle)."""
+        return self.extra
+
+    @property
+    def cfg(self):
+        """Rigid ring: the couplings (RRT10, RRT8, RRT7)."""
+        return self.model.couplings
+
+
+class AbstractTyreModel(eqx.Module):
+    r"""What every tyre model supplies (see the module docstring for the table).
+
+    Implementations are `equinox.Module`s whose fields are static data (a model variant is
+    data: RRT8 is the rigid ring with the rotation rigid, not a copied file).
+    """
+
+    name: eqx.AbstractVar[str]
+
+    @abc.abstractmethod
+    def default_params(self, scn) -> tuple[Any, Any]:
+        """`(params, extra)` for the scenario's tyre at its load; `extra` e.g. the quarter car (or None)."""
+
+    @abc.abstractmethod
+    def road_for(self, scn, profile, params):
+        """The road representation this model touches, built from the profile (m)."""
+
+    @abc.abstractmethod
+    def start(self, b: Built, params, rig):
+        """The initial state on the rig (static equilibrium, or steady rolling)."""
+
+    @abc.abstractmethod
+    def stable_step(self, scn, params, rig, road) -> float:
+        """The integration step (s) for the scenario: `scn.dt` checked, or the model's own."""
+
+    @abc.abstractmethod
+    def solve(self, b: Built, params, rig, mode: str) -> Trace:
+        """Integrate the test to a `Trace` (pure; jit, vmap and differentiate it)."""
+
+    @abc.abstractmethod
+    def rig_at(self, b: Built, speed):
+        """`b.rig` at another forward speed (m/s; a JAX value)."""
+
+    @abc.abstractmethod
+    def build(self, scn) -> Built:
+        """Validate `scn` (ValueError naming the field and the rule) and build the test."""
+
+    @abc.abstractmethod
+    def modes(self, b: Built) -> dict[str, list[dict]]:
+        """Modes of the linearised model: `{condition: [{name, frequency_hz, damping_ratio, ...}]}`."""
+
+    @abc.abstractmethod
+    def param_names(self) -> tuple[str, ...]:
+        """Every parameter that shapes the response (candidates for `fit(free=...)`)."""
+
+    @abc.abstractmethod
+    def default_free(self) -> tuple[str, ...]:
+        """The parameters `fit` and `jacobian` take when none are named."""
+
+    def check_free(self, names) -> tuple[str, ...]:
+        """`names` if all may be fitted, else ValueError naming the first that may not."""
+        names = tuple(names)
+        allowed = self.param_names()
+        for n in names:
+            if n not in allowed:
+                raise ValueError(f"free = {n!r} is not a fittable parameter of model {self.name} "
+                                 f"(fittable: {', '.join(allowed)})")
+        if len(set(names)) != len(names):
+            raise ValueError(f"free = {','.join(names)}: a name is given twice")
+        if not names:
+            raise ValueError("free: at least one parameter is needed")
+        return names
+
+
+def _registry() -> dict[str, Callable[[], AbstractTyreModel]]:
+    from .models.flexring_model import FlexRingModel
+    from .models.rigid_ring import MODELS as COUPLINGS
+    from .models.rigid_ring_model import RigidRingModel
+
+    out = {name: (lambda c=c: RigidRingModel(c)) for name, c in COUPLINGS.items()}
+    out["flexring"] = FlexRingModel
+    return out
+
+
+#: The models by name. A new model adds one entry in `_registry`.
+MODEL_NAMES = ("rrt10", "rrt8", "rrt7", "flexring")
+
+
+def get_model(name: str) -> AbstractTyreModel:
+    """The model registered under `name` (ValueError naming it otherwise)."""
+    reg = _registry()
+    if name not in reg:
+        raise ValueError(f"model = {name!r} is unknown: choose one of {', '.join(reg)}")
+    return reg[name]()
+
+
+def build(scn) -> Built:
+    """Validate a `Scenario` and build it with its model (see `Scenario`)."""
+    return get_model(scn.model).build(scn)
+
+
+def modes(b: Built) -> dict[str, list[dict]]:
+    """Natural frequencies (Hz), damping ratios and labels of the built test's linearised model,
+    by condition (`unloaded`: clamped rim off the road; `loaded`: on the rig at its load)."""
+    return b.model.modes(b)

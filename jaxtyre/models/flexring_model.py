@@ -1,0 +1,229 @@
+r"""The flexible ring behind the model interface.
+
+The physics is in `jaxtyre.models.flexring` (forces), `flexring_static` (static shape,
+stable step), `flexring_params` / `flexring_tyres` (parameters from the tyre data) and
+`jaxtyre.flexring_sim` (velocity Verlet with the implicit friction update).
+
+- **Road**: the actual profile, box-averaged over one tread block's footprint (no cams):
+  `flexring_scenario.contact_road`.
+- **Start**: the steady-rolling shape on the rig. At build time it is found by Newton's
+  method in Python (`static_solve`, checked for convergence). Inside the solve it is
+  solved again for the parameters and speed of the call: `NEWTON_ITERS` step-limited
+  Newton iterations from the build's shape (translated to the call's start position),
+  under `stop_gradient`, then one Newton step $y^\* = y - J^{-1} r(y, \theta)$ with $J$
+  held constant, which gives the implicit-function derivative
+  $\partial y^\*/\partial\theta = -J^{-1}\,\partial r/\partial\theta$ exactly at convergence.
+  A call whose residual stays above `NEWTON_TOL` of the load returns `ok = False`.
+- **Step**: the longest stable velocity Verlet step at the build's static state
+  (`longest_step`) times `STEP_SAFETY`, dividing the output interval; `--dt` is checked
+  against it. A call with much stiffer parameters may need a shorter one: its trace
+  then blows up and says `ok = False`.
+- **Solve**: two nested `lax.scan`s, differentiable in forward and reverse mode alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model import AbstractTyreModel, Built
+from ..simulate import Trace
+
+NEWTON_ITERS = 12  # traced Newton iterations of the start (from the build's converged shape)
+NEWTON_TOL = 1e-6  # of the load: the traced start's residual beyond it marks the trace not ok
+
+#: Parameters of the flexible ring a fit may move (all > 0 in every built-in tyre).
+FITTABLE = ("k_r", "kr_asym", "c_r", "k_t", "c_t", "k_ext", "c_ext", "k_bend", "c_bend",
+            "k_block", "c_block", "kt_block", "ct_block", "m_node", "m_rim", "i_rim")
+DEFAULT_FREE = ("k_r", "c_r", "k_t", "c_t", "k_bend", "k_block", "c_block")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FlexSolver:
+    """The compiled pieces of one build."""
+
+    run: object  # make_flex_simulator's run(p, road, q0, qd0, rig) (not jitted: solve is)
+    solve: object  # jitted (params, rig, road, guess) -> (Trace, energy)
+    ts: np.ndarray  # s, output samples
+    omega_max: float  # rad/s, fastest mode at the build's static state
+    dt_limit: float  # s, the stability limit there
+    static: dict  # the build's static solve: iterations, residual, deflection
+    contact_length_m: float
+
+
+class FlexStart(eqx.Module):
+    """The build's converged start, the traced solve's initial guess."""
+
+    q0: jnp.ndarray
+    qd0: jnp.ndarray
+
+
+def _traced_start(p, road, rig, guess):
+    """Steady-rolling start for traced parameters and rig (see the module docstring)."""
+    from .flexring import RIM_X, RIM_Z
+    from .flexring_static import _newton_parts, _pack
+
+    n = 2 * p.n_seg
+    spin = rig.speed / p.r_belt
+    x_r = rig.x_start
+    shift = x_r - guess[RIM_X]
+    X = guess[:n].reshape(p.n_seg, 2).at[:, 0].add(shift)
+    y = jnp.concatenate([X.reshape(-1), guess[RIM_Z][None]])
+    sg = jax.lax.stop_gradient
+    p_, x_, load_, spin_, road_ = sg(p), sg(x_r), sg(rig.load), sg(spin), sg(road)
+
+    def body(y, _):
+        r, J = _newton_parts(p_, road_, y, x_, load_, spin_)
+        step = jnp.linalg.solve(J, -r)
+        scale = jnp.minimum(1.0, 2e-3 / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
+        return y + scale * step, None
+
+    y, _ = jax.lax.scan(body, sg(y), None, length=NEWTON_ITERS)
+    y = sg(y)
+    r, J = _newton_parts(p, road, y, x_r, rig.load, spin)
+    y = y - jnp.linalg.solve(sg(J), r)  # value unchanged at convergence; carries dy/dtheta
+    converged = jnp.max(jnp.abs(sg(r))) < NEWTON_TOL * jnp.maximum(sg(rig.load), 1.0) * 10.0
+    q0 = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
+    return q0, converged
+
+
+class FlexRingModel(AbstractTyreModel):
+    """The flexible ring (FTire-like): belt nodes on radial/tangential sidewalls, tread blocks."""
+
+    name: str = eqx.field(static=True, default="flexring")
+
+    def default_params(self, scn):
+        from ..scenario import load_tyre
+        from ..tyres import TYRE_NAMES
+        from .flexring_tyres import flexring_tyre
+
+        if scn.tyre not in TYRE_NAMES:
+            raise ValueError(f"--model flexring needs a built-in tyre ({', '.join(TYRE_NAMES)}), not --tyre {scn.tyre!r}")
+        if scn.params_file is not None:
+            raise ValueError("--params applies to the rigid ring models; --model flexring is built from the tyre's data")
+        _, qc = load_tyre(scn.tyre, scn.load, None, rig=scn.rig)
+        return flexring_tyre(scn.tyre, scn.segments, scn.blocks), qc
+
+    def road_for(self, scn, profile, params):
+        from ..flexring_scenario import contact_road
+
+        pitch = 2 * math.pi * params.r_belt / (params.n_seg * params.n_blocks)
+        return contact_road(profile, pitch)
+
+    def start(self, b: Built, params, rig):
+        from ..flexring_sim import rolling_start
+
+        q0, _ = _traced_start(params, b.road, rig, b.extra.q0)
+        return q0, rolling_start(params, q0, rig.speed, rig.speed / params.r_belt)
+
+    def stable_step(self, scn, params, rig, road) -> float:
+        raise NotImplementedError("the flexible ring's step comes with its static solve (see build)")
+
+    def rig_at(self, b: Built, speed):
+        t_obs = dict(b.info).get("t_obstacle")
+        x_start = b.rig.x_start if t_obs is None else -speed * t_obs
+        return eqx.tree_at(lambda r: (r.speed, r.x_start), b.rig, (speed, x_start))
+
+    def solve(self, b: Built, params, rig, mode: str) -> Trace:
+        return b.solver.solve(params, rig, b.road, b.extra)
+
+    def build(self, scn) -> Built:
+        from .. import road as roads
+        from ..flexring_scenario import build_flex
+        from ..flexring_sim import FlexRig, to_trace
+        from ..scenario import speed_range
+
+        if scn.model != self.name:
+            scn = dataclasses.replace(scn, model=self.name)
+        fb = build_flex(scn)  # validation, static solve, stable step (ValueError on bad input)
+        p, spec = fb["params"], fb["rig"]
+        builtin = scn.road in roads.BUILDERS
+        from .flexring import RIM_X
+
+        x_start = float(np.asarray(fb["q0"])[RIM_X])
+        z_road0 = 0.0 if builtin else float(np.asarray(fb["profile"].z)[0])
+        rig = FlexRig(spec.quarter_car, spec.speed, spec.m_rim, spec.m_body, spec.k_susp, spec.c_susp,
+                      fb["static_load_N"], x_start, z_road0)
+        t_obs = (scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
+        tp = fb["tyre_params"]
+        lo_hi = speed_range(scn, tp) if builtin else speed_range(scn, tp, float(fb["profile"].x[-1]), x_start)
+        sim = fb["sim"]
+        ts = np.asarray(_sample_times(scn))
+
+        def solve(params, rig_, road, start: FlexStart):
+            from ..flexring_sim import rolling_start
+
+            q0, converged = _traced_start(params, road, rig_, start.q0)
+            qd0 = rolling_start(params, q0, rig_.speed, rig_.speed / params.r_belt)
+            outs, _ = sim(params, road, q0, qd0, rig_)
+            tr = to_trace(outs, ts, q0)
+            return tr._replace(ok=tr.ok & converged)
+
+        solver = FlexSolver(sim, jax.jit(solve), ts, fb["omega_max"], fb["dt_limit"], fb["static"],
+                            fb["contact_length_m"])
+        eff = roads.envelope(fb["profile"], tp.a_e, tp.b_e, tp.c_e, tp.l_s)
+        info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs),
+                ("solver", "velocity Verlet + implicit friction"), ("segments", p.n_seg), ("blocks", p.n_blocks))
+        return Built(self, scn, p, rig, fb["road"], fb["profile"], eff, FlexStart(fb["q0"], fb["qd0"]),
+                     float(sim.dt), 0.0, solver, info)
+
+    def modes(self, b: Built) -> dict[str, list[dict]]:
+        from .flexring_static import _damping, _stiffness, far_road
+
+        out = {}
+        p = b.params
+        for cond in ("unloaded", "loaded"):
+            if cond == "loaded":
+                road, q = b.road, b.extra.q0
+            else:
+                from .flexring import circle
+                from .flexring_static import _pack
+
+                road, q = far_road(), _pack(p, circle(p, jnp.zeros(2)), 0.0, 0.0)
+            out[cond] = belt_modes(p, np.asarray(_stiffness(p, road, q)), np.asarray(_damping(p, road, q)))
+        return out
+
+    def param_names(self) -> tuple[str, ...]:
+        return FITTABLE
+
+    def default_free(self) -> tuple[str, ...]:
+        return DEFAULT_FREE
+
+
+def _sample_times(scn):
+    from ..simulate import sample_times
+
+    return sample_times(scn.duration, scn.sample_rate)
+
+
+def belt_modes(p, K: np.ndarray, C: np.ndarray, n_modes: int = 12) -> list[dict]:
+    r"""The lowest belt modes on a clamped rim from the nodes' stiffness `K` and damping `C`.
+
+    Undamped modes of $m\ddot X + K X = 0$ (equal node masses $m$), first-order damping
+    ratios $\zeta = \phi^T C \phi / (2\omega m)$ of the mass-normalised shapes. A mode is named
+    by its dominant circumferential order $n$ (Fourier order of its radial + tangential
+    displacement) and whether radial or tangential motion carries more of its energy.
+    """
+    m = float(p.m_node)
+    w2, vec = np.linalg.eigh(0.5 * (K + K.T) / m)
+    a = np.arange(p.n_seg) * p.dphi
+    er = np.stack([np.cos(a), np.sin(a)], axis=1)
+    et = np.stack([-np.sin(a), np.cos(a)], axis=1)
+    out = []
+    for k in np.argsort(w2)[:n_modes]:
+        w = math.sqrt(max(float(w2[k]), 0.0))
+        X = vec[:, k].reshape(p.n_seg, 2)
+        rad, tan = np.sum(X * er, axis=1), np.sum(X * et, axis=1)
+        spec = np.abs(np.fft.rfft(rad)) ** 2 + np.abs(np.fft.rfft(tan)) ** 2
+        order = int(np.argmax(spec))
+        kind = "radial" if np.sum(rad**2) >= np.sum(tan**2) else "tangential"
+        zeta = float(vec[:, k] @ (0.5 * (C + C.T) / m) @ vec[:, k] / (2.0 * w)) if w > 0 else float("nan")
+        out.append({"name": f"belt n={order} {kind}", "frequency_hz": w / (2 * math.pi), "damping_ratio": zeta,
+                    "order": order})
+    return out
+

@@ -1,0 +1,131 @@
+r"""The rigid ring + tread mass model (RRT10, RRT8, RRT7) behind the model interface.
+
+One class serves the three variants: a variant is data (its [`Couplings`][]: which
+rim-ring coupling is rigid, which parameter is absent). The physics is in
+`jaxtyre.models.rigid_ring` (state equations), the rigs in `jaxtyre.rigs`, the
+integration in `jaxtyre.simulate` (diffrax, fixed-step Tsit5).
+
+- **Road**: the effective road of the two-cam elliptical enveloping filter
+  (`jaxtyre.road.envelope`), built once from the profile with the tyre's cams.
+- **Start**: the exact static equilibrium on the rig (`rigs.FixedAxle.initial`,
+  `rigs.QuarterCar.initial`), free rolling at the rig's speed.
+- **Step**: `--dt`, or the default 1e-4 s, checked against the fastest eigenvalue of
+  the linearised tyre (`scenario.check_step`).
+- **Solve**: `simulate.make_simulator`, jitted once per build; the rig's speed, load and
+  start position are leaves passed at call time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import diffrax
+import equinox as eqx
+import jax
+
+from ..model import AbstractTyreModel, Built
+from ..params import CAM_NAMES, PARAM_NAMES
+from ..simulate import Solver, Trace, make_simulator
+from .rigid_ring import Couplings
+
+#: Parameters a fit may not move: the cams and the contact half length shape the effective
+#: road, which is built once per test (see `identify.BUILD_TIME_NAMES`); `mu` is fitted
+#: nowhere in log space from 0.
+NOT_FITTABLE = CAM_NAMES + ("a_half", "mu")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RigidRingSolver:
+    """The compiled solves of one build: `run(p, qc, road, rig=None)` (reverse mode) and `run_fwd`."""
+
+    run: object
+    run_fwd: object
+
+
+class RigidRingModel(AbstractTyreModel):
+    """RRT10 / RRT8 / RRT7: the rigid ring with the couplings `couplings`."""
+
+    name: str = eqx.field(static=True)
+    couplings: Couplings = eqx.field(static=True)
+
+    def __init__(self, couplings: Couplings):
+        self.name = couplings.name
+        self.couplings = couplings
+
+    def default_params(self, scn):
+        from ..scenario import load_tyre
+
+        p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
+        if scn.rig == "quarter-car" and qc is None:
+            raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, "
+                             f"k_susp, c_susp, m_unsprung in --params")
+        if scn.rig == "quarter-car" and qc.m_unsprung <= float(p.m_ring + p.m_tread):
+            raise ValueError(f"m_unsprung = {qc.m_unsprung:g} kg must exceed the tyre's ring + tread mass "
+                             f"({float(p.m_ring + p.m_tread):g} kg)")
+        return p, (qc if scn.rig == "quarter-car" else None)
+
+    def road_for(self, scn, profile, params):
+        from .. import road as roads
+
+        return roads.envelope(profile, params.a_e, params.b_e, params.c_e, params.l_s)
+
+    def start(self, b: Built, params, rig):
+        return rig.initial(self.couplings.apply(params), b.extra)
+
+    def stable_step(self, scn, params, rig, road) -> float:
+        from ..scenario import check_step
+
+        return check_step(scn, params, self.couplings)
+
+    def rig_at(self, b: Built, speed):
+        t_obs = dict(b.info).get("t_obstacle")
+        x_start = b.rig.x_start if t_obs is None else -speed * t_obs
+        return eqx.tree_at(lambda r: (r.speed, r.x_start), b.rig, (speed, x_start))
+
+    def solve(self, b: Built, params, rig, mode: str) -> Trace:
+        run = b.solver.run_fwd if mode == "forward" else b.solver.run
+        if rig is b.rig:  # the rig as built: its values are the compiled function's constants
+            return run(params, b.extra, b.road)
+        return run(params, b.extra, b.road, rig)
+
+    def build(self, scn) -> Built:
+        from ..rigs import make_rig
+        from ..scenario import build_road, check_common, quiet_until, speed_range
+
+        if scn.model != self.name:
+            scn = dataclasses.replace(scn, model=self.name)
+        check_common(scn)
+        p, qc = self.default_params(scn)
+        dt = self.stable_step(scn, p, None, None)
+        profile, eff, x_start, z_start = build_road(scn, p)
+        from .. import road as roads
+
+        builtin = scn.road in roads.BUILDERS
+        t_obs = (scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
+        lo_hi = speed_range(scn, p) if builtin else speed_range(scn, p, float(profile.x[-1]), x_start)
+        rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
+        solver = Solver(dt=dt)
+        t_start = quiet_until(eff, x_start, scn.speed, scn.duration)
+        cfg = self.couplings
+        run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, t_start=t_start))
+        run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver,
+                                         adjoint=diffrax.ForwardMode(), t_start=t_start))
+        info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs), ("solver", "diffrax Tsit5, fixed step"))
+        return Built(self, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd), info)
+
+    def modes(self, b: Built) -> dict[str, list[dict]]:
+        from .rigid_ring_modes import modes
+
+        return {"unloaded": modes(b.params, self.couplings, "unloaded"),
+                "loaded": modes(b.params, self.couplings, "loaded", float(b.scenario.load))}
+
+    def param_names(self) -> tuple[str, ...]:
+        removed = set(self.couplings.removed)
+        return tuple(n for n in PARAM_NAMES if n not in NOT_FITTABLE and n not in removed)
+
+    def default_free(self) -> tuple[str, ...]:
+        from ..params import COUPLING_NAMES
+
+        removed = set(self.couplings.removed)
+        return tuple(n for n in COUPLING_NAMES if n not in removed)
+
