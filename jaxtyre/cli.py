@@ -110,6 +110,7 @@ def _withhold(out: str, names) -> None:
 
 
 def cmd_simulate(a) -> int:
+    from .plots import save as save_figure
     from .plots import write_trace_png
     from .scenario import simulate
 
@@ -117,13 +118,7 @@ def cmd_simulate(a) -> int:
     if os.path.exists(a.out) and not os.path.isdir(a.out):  # before the solve, not after it
         raise ValueError(f"--out {a.out!r} exists and is not a folder")
     scn = _scenario(a)
-    if a.model == "flexring":
-        from .flexring_scenario import impact_index, simulate_flex
-        from .plots import write_belt_png
-
-        cols, summary, b = simulate_flex(scn)
-    else:
-        cols, summary, _ = simulate(scn)
+    cols, summary, b = simulate(scn)
     failure = describe_failure(cols["t_s"], cols["Fx_N"], cols["Fz_N"], summary["ok"], _solver_text(summary["solver"]))
     out = _prepare_out(a.out)
     if failure is not None:
@@ -140,11 +135,8 @@ def cmd_simulate(a) -> int:
     write_csv(os.path.join(out, "trace.csv"), cols)
     write_trace_png(os.path.join(out, "trace.png"), cols,
                     f"{a.model} {a.tyre} {a.rig} {a.road} {a.speed:g} km/h {a.load:g} N")
-    if a.model == "flexring":
-        i = impact_index(cols)
-        write_belt_png(os.path.join(out, "belt.png"), b["params"], b["profile"], b["q0"], b["states"][i],
-                       float(cols["t_s"][i]), f"flexring {a.tyre} {a.road} {a.speed:g} km/h {a.load:g} N, "
-                       f"{summary['segments']} segments: belt at the largest Fz")
+    for name, fig in b.model.figures(b, b()).items():  # the model's own figures (flexring: belt.png)
+        save_figure(fig, os.path.join(out, name))
     summary["wall_s"] = time.perf_counter() - t0
     write_json(os.path.join(out, "summary.json"), summary)
     f = summary["features"]
@@ -155,18 +147,13 @@ def cmd_simulate(a) -> int:
 
 
 def cmd_modes(a) -> int:
-    from .models.rigid_ring_modes import modes
-    from .models.rigid_ring import MODELS
-    from .scenario import load_tyre, _positive
+    from .model import modes
+    from .scenario import Scenario, _positive, build
 
     t0 = time.perf_counter()
-    if a.model not in MODELS:
-        raise ValueError(f"--model {a.model!r} is unknown here: choose one of {', '.join(MODELS)}")
     _positive("load", a.load)
-    p, _ = load_tyre(a.tyre, a.load, a.params_file)
-    cfg = MODELS[a.model]
-    result = {"model": a.model, "tyre": a.tyre, "load_N": a.load,
-              "unloaded": modes(p, cfg, "unloaded"), "loaded": modes(p, cfg, "loaded", a.load)}
+    b = build(Scenario(model=a.model, tyre=a.tyre, load=a.load, params_file=a.params_file))
+    result = {"model": a.model, "tyre": a.tyre, "load_N": a.load, **modes(b)}
     out = _prepare_out(a.out)
     result["wall_s"] = time.perf_counter() - t0
     write_json(os.path.join(out, "modes.json"), result)
@@ -371,6 +358,25 @@ COMMANDS = {
 }
 
 
+#: Scenario fields -> the flags that set them. The library's errors name the field
+#: (`speed_kmh = -10 must be ...`); the command line says the flag (`--speed = -10 ...`).
+FIELD_FLAGS = {
+    "speed_kmh": "--speed", "sample_rate": "--sample-rate", "t_obstacle": "--t-obstacle", "dt": "--dt",
+    "load": "--load", "duration": "--duration", "segments": "--segments", "blocks": "--blocks",
+}
+#: String-valued fields: `tyre = 'x'` reads `--tyre 'x'`.
+FIELD_FLAGS_TEXT = {"tyre": "--tyre", "road": "--road", "rig": "--rig", "model": "--model", "params_file": "--params"}
+
+
+def as_flags(msg: str) -> str:
+    """A library message with its field names (`name = value`) as this command line's flags."""
+    import re
+
+    msg = re.sub(r"(?<![\w.-])(" + "|".join(FIELD_FLAGS) + r") = ", lambda m: FIELD_FLAGS[m.group(1)] + " = ", msg)
+    msg = re.sub(r"(?<![\w.-])(" + "|".join(FIELD_FLAGS_TEXT) + r") = ", lambda m: FIELD_FLAGS_TEXT[m.group(1)] + " ", msg)
+    return re.sub(r"(?<![\w.-])params_file:", "--params:", msg)
+
+
 def main(argv=None) -> int:
     parser = _Parser(prog="jaxtyre", description="differentiable in-plane tyre simulator")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
@@ -390,7 +396,7 @@ def main(argv=None) -> int:
         _enable_compilation_cache()
         return COMMANDS[a.command][2](a)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
-        msg = " ".join(str(e).split())
+        msg = as_flags(" ".join(str(e).split()))
         sys.stderr.write(f"jaxtyre {a.command}: error: {msg}\n")
         return EXIT_BAD_INPUT
     except SimulationFailed as e:

@@ -43,14 +43,14 @@ def build_flex(scn: Scenario):
     """Validate and build a flexible ring scenario: returns a dict of everything `run` needs."""
     check_common(scn)
     if scn.tyre not in TYRE_NAMES:
-        raise ValueError(f"--model flexring needs a built-in tyre ({', '.join(TYRE_NAMES)}), not --tyre {scn.tyre!r}")
+        raise ValueError(f"model = 'flexring' needs a built-in tyre ({', '.join(TYRE_NAMES)}), not tyre = {scn.tyre!r}")
     if scn.params_file is not None:
-        raise ValueError("--params applies to the rigid ring models; --model flexring is built from the tyre's data")
+        raise ValueError("params_file: only the rigid ring models take a parameter file; model flexring is built from the tyre's data")
     tp, qc = load_tyre(scn.tyre, scn.load, None, rig=scn.rig)
     p = flexring_tyre(scn.tyre, scn.segments, scn.blocks)
     n_samples = int(round(scn.duration * scn.sample_rate)) + 1
     if n_samples < 2:
-        raise ValueError(f"--sample-rate = {scn.sample_rate:g} Hz over --duration {scn.duration:g} s gives "
+        raise ValueError(f"sample_rate = {scn.sample_rate:g} Hz over duration {scn.duration:g} s gives "
                          f"{n_samples} output sample; it must give at least 2")
     profile, _, x_start, z_start = build_road(scn, tp)
     pitch = 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
@@ -59,7 +59,7 @@ def build_flex(scn: Scenario):
     spin = V / p.r_belt
     if scn.rig == "quarter-car":
         if qc is None:
-            raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks")
+            raise ValueError(f"rig = 'quarter-car' needs quarter-car data that tyre {scn.tyre!r} lacks")
         m_rim = float(qc.m_unsprung) - p.belt_mass
         if m_rim <= 0:
             raise ValueError(f"m_unsprung = {float(qc.m_unsprung):g} kg must exceed the belt mass ({p.belt_mass:g} kg)")
@@ -76,11 +76,11 @@ def build_flex(scn: Scenario):
     else:
         dt = _positive("dt", scn.dt)
         if dt > limit:
-            raise ValueError(f"--dt = {dt:g} s is more than velocity Verlet survives for the flexible ring: the "
+            raise ValueError(f"dt = {dt:g} s is more than velocity Verlet survives for the flexible ring: the "
                              f"linearised tyre's stability limit is {limit:.3g} s (fastest mode {omega:.4g} rad/s); "
                              f"use --dt <= {auto:.3g} s")
     if scn.duration / dt > MAX_STEPS:
-        raise ValueError(f"--dt = {dt:g} s over --duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
+        raise ValueError(f"dt = {dt:g} s over duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
                          f"at most {MAX_STEPS} are allowed")
     qd0 = rolling_start(p, q0, V, spin)
     sim = make_flex_simulator(p, rig, scn.duration, scn.sample_rate, dt, return_states=True)

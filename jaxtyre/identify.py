@@ -23,7 +23,9 @@ after each generation the search state is written atomically to a checkpoint, an
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import os
 import tempfile
@@ -36,6 +38,8 @@ import numpy as np
 import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .distributed import on_main
+from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
 from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
 
@@ -207,21 +211,74 @@ def population_evaluator(objective: Callable, population: int):
     """Jitted `F(U[N, d]) -> losses[N]`, vmapped and sharded over every JAX device.
 
     If `objective` returns `(loss, aux)` (`make_objective(..., with_forces=True)`), so
-    does `F`, every leaf with the population axis first.
+    does `F`, every leaf with the population axis first; `member(F, aux, i)` is member
+    `i`'s aux on this process.
     The population is split over the most devices that divide it evenly (all of them
     when the population is a multiple of their number); `F.devices` says how many.
+
+    Over several processes (`jaxtyre.distributed`) the Mesh spans every process's
+    devices (the same number on each, so the population must be a multiple of the
+    number of processes): every process feeds its own members from process 0's `U`
+    (broadcast, so all evaluate the one population), and the losses come back
+    replicated to every process (an all-gather inside the jitted call), as NumPy; the
+    aux stays sharded and `member` fetches one member's.
     """
     devices = jax.devices()
-    n_dev = max(k for k in range(1, len(devices) + 1) if population % k == 0)
-    mesh = Mesh(np.array(devices[:n_dev]), ("pop",))
+    procs = jax.process_count()
+    if procs == 1:
+        n_dev = max(k for k in range(1, len(devices) + 1) if population % k == 0)
+        used = devices[:n_dev]
+    else:
+        if population % procs:
+            raise ValueError(f"--population {population} must be a multiple of the number of processes ({procs})")
+        per = [[d for d in devices if d.process_index == p] for p in range(procs)]
+        m = max(k for k in range(1, min(len(x) for x in per) + 1) if population % (k * procs) == 0)
+        used = [d for x in per for d in x[:m]]
+        n_dev = m * procs
+    mesh = Mesh(np.array(used), ("pop",))
     sharded = NamedSharding(mesh, PartitionSpec("pop"))
-    f = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=sharded)
+
+    if procs == 1:
+        f = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=sharded)
+
+        def evaluate(u):
+            return f(jax.device_put(jnp.asarray(u), sharded))
+
+        evaluate.devices = n_dev
+        return evaluate
+
+    from . import distributed
+
+    replicated = NamedSharding(mesh, PartitionSpec())
+    compiled = {}
 
     def evaluate(u):
-        return f(jax.device_put(jnp.asarray(u), sharded))
+        u = np.asarray(distributed.broadcast(np.asarray(u)))  # process 0's population on every process
+        if "f" not in compiled:
+            probe = jax.eval_shape(objective, jax.ShapeDtypeStruct(u.shape[1:], u.dtype))
+            outs = (replicated, sharded) if isinstance(probe, tuple) else replicated
+            compiled["f"] = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=outs)
+        out = compiled["f"](jax.make_array_from_callback(u.shape, sharded, lambda idx: u[idx]))
+        if isinstance(out, tuple):
+            return np.asarray(out[0].addressable_data(0)), out[1]
+        return np.asarray(out.addressable_data(0))
+
+    take = jax.jit(lambda tree, i: jax.tree_util.tree_map(lambda x: x[i], tree), out_shardings=replicated)
+
+    def member_aux(aux, i):
+        return jax.tree_util.tree_map(lambda x: np.asarray(x.addressable_data(0)), take(aux, np.int32(i)))
 
     evaluate.devices = n_dev
+    evaluate.take = member_aux
     return evaluate
+
+
+def member(evaluate, aux, i: int):
+    """Member `i`'s aux output of `evaluate` (`population_evaluator`) as NumPy arrays."""
+    take = getattr(evaluate, "take", None)
+    if take is not None:
+        return take(aux, i)
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[i], aux)
 
 
 # ----------------------------------------------------------------------------- search
@@ -269,6 +326,8 @@ def _split_aux(out):
 
 
 def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, evaluations) -> None:
+    """Write the search state to `path` atomically (a unique temporary beside it, then
+    `os.replace`); on any error the temporary is removed and `OutputError` raised."""
     leaves = jax.tree_util.tree_leaves(state)
     arrays = {f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}
     arrays["best_u"] = np.asarray(best_u)
@@ -277,23 +336,48 @@ def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, e
     arrays["evaluations"] = np.asarray(evaluations)
     arrays["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".checkpoint.", suffix=".npz")
-    os.close(fd)
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".checkpoint.", suffix=".npz")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    except OSError as e:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise OutputError(e.errno, e.strerror or str(e), path) from None
+    except BaseException:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise
 
 
-def _load_checkpoint(path: str, meta: dict, template):
-    with np.load(path, allow_pickle=False) as z:
+def _load_checkpoint(source, meta: dict, template, name: Optional[str] = None):
+    """The search state from `source` (a path or a file-like object; `name` for messages)."""
+    name = source if name is None else name
+    with np.load(source, allow_pickle=False) as z:
         saved = json.loads(str(z["meta"]))
         if saved != meta:
             diff = sorted(k for k in set(saved) | set(meta) if saved.get(k) != meta.get(k))
-            raise ValueError(f"--resume: the checkpoint {path} was made with other settings ({', '.join(diff)})")
+            raise ValueError(f"--resume: the checkpoint {name} was made with other settings ({', '.join(diff)})")
         leaves, treedef = jax.tree_util.tree_flatten(template)
         new = [jnp.asarray(z[f"leaf_{i}"], dtype=jnp.asarray(x).dtype) for i, x in enumerate(leaves)]
         state = jax.tree_util.tree_unflatten(treedef, new)
         history = [list(r) for r in z["history"]]
         return state, np.asarray(z["best_u"]), float(z["best_loss"]), history, int(z["evaluations"])
+
+
+def _read_checkpoint(path: str) -> Optional[bytes]:
+    """The checkpoint's bytes as process 0 reads them, on every process (None: no checkpoint)."""
+    from . import distributed
+
+    data = None
+    if distributed.is_main() and os.path.exists(path):
+        with open(path, "rb") as fh:
+            data = fh.read()
+    return distributed.share_bytes(data)
 
 
 def search(evaluate, u0, population: int, generations: int, seed: int, algo: str = "cma-es",
@@ -315,9 +399,12 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
     state = _strong(state)
     best_u, best_loss, best_aux, history, start = np.asarray(u0), np.inf, None, [], 0
     meta = dict(meta or {}, algo=algo, population=population, seed=seed, std0=std0, dim=dim)
-    if resume and checkpoint and os.path.exists(checkpoint):
-        state, best_u, best_loss, history, evaluations = _load_checkpoint(checkpoint, meta, state)
-        start = len(history)
+    if resume and checkpoint:
+        data = _read_checkpoint(checkpoint)
+        if data is not None:
+            state, best_u, best_loss, history, evaluations = _load_checkpoint(io.BytesIO(data), meta, state,
+                                                                              checkpoint)
+            start = len(history)
     wall0 = time.perf_counter() - (history[-1][4] if history else 0.0)
     bar = tqdm(range(start, generations), initial=start, total=generations, desc="search",
                disable=None if progress else True, leave=False)
@@ -332,13 +419,13 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
         i = int(np.argmin(fit_np))
         if fit_np[i] < best_loss:
             best_loss, best_u = float(fit_np[i]), np.asarray(u[i])
-            best_aux = None if aux is None else jax.tree_util.tree_map(lambda x: np.asarray(x)[i], aux)
+            best_aux = None if aux is None else member(evaluate, aux, i)
         ok = fit_np < PENALTY
         mean = float(fit_np[ok].mean()) if ok.any() else PENALTY
         history.append([g, best_loss, mean, float((~ok).sum()), time.perf_counter() - wall0])
         bar.set_postfix(best=f"{best_loss:.3g}")
-        if checkpoint:
-            _save_checkpoint(checkpoint, meta, state, best_u, best_loss, history, evaluations)
+        if checkpoint:  # process 0 writes it; the others learn whether that worked
+            on_main(lambda: _save_checkpoint(checkpoint, meta, state, best_u, best_loss, history, evaluations))
     bar.close()
     return SearchResult(np.asarray(best_u), float(best_loss), history, evaluations, best_aux)
 

@@ -127,14 +127,21 @@ class Built(eqx.Module):
         return float(self.rig.speed)
 
     # --- the rigid ring's solve functions by their older names (sensitivity, experiments)
+    def _rigid(self, what: str):
+        if not hasattr(self.model, "couplings"):
+            raise ValueError(f"model = {self.model.name!r} has no rim-ring couplings: {what} applies to the "
+                             f"rigid ring models (rrt10, rrt8, rrt7)")
+
     @property
     def run(self):
         """Rigid ring: the jitted `run(p, qc, road) -> Trace` (reverse mode) at the built rig."""
+        self._rigid("the coupling sensitivity and reduction study")
         return self.solver.run
 
     @property
     def run_fwd(self):
         """Rigid ring: as `run`, forward-mode differentiable."""
+        self._rigid("the coupling sensitivity and reduction study")
         return self.solver.run_fwd
 
     @property
@@ -145,6 +152,7 @@ class Built(eqx.Module):
     @property
     def cfg(self):
         """Rigid ring: the couplings (RRT10, RRT8, RRT7)."""
+        self._rigid("the coupling sensitivity and reduction study")
         return self.model.couplings
 
 
@@ -196,6 +204,14 @@ class AbstractTyreModel(eqx.Module):
     @abc.abstractmethod
     def default_free(self) -> tuple[str, ...]:
         """The parameters `fit` and `jacobian` take when none are named."""
+
+    def summary(self, b: Built) -> dict:
+        """What `simulate`'s summary.json says of this model's build (parameters, solver ...)."""
+        return {}
+
+    def figures(self, b: Built, tr: Trace) -> dict:
+        """Extra figures `simulate` writes for this model: `{file name: matplotlib Figure}`."""
+        return {}
 
     def check_free(self, names) -> tuple[str, ...]:
         """`names` if all may be fitted, else ValueError naming the first that may not."""

@@ -19,6 +19,7 @@ and the rule, for example `params.toml: k_x = -5 must be > 0`.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import tomllib
@@ -129,14 +130,22 @@ def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None
     lines.append("# jaxtyre parameter file: SI units, names as in jaxtyre.params")
     # repr is the shortest text that reads back as the same double, and valid
     # TOML for every finite float ("1e-05", "261347.0", "1e+16").
-    values = {n: getattr(tyre, n) for n in PARAM_NAMES}
-    if qc is not None:
-        values.update({n: getattr(qc, n) for n in QUARTER_CAR_NAMES})
     target = os.fspath(path)
-    try:
-        lines += [f"{n} = {_checked(n, v)!r}" for n, v in values.items()]
-    except ValueError as e:
-        raise ValueError(f"{target}: not written: {e}") from None
+    if isinstance(tyre, TyreParams):
+        values = {n: getattr(tyre, n) for n in PARAM_NAMES}
+        if qc is not None:
+            values.update({n: getattr(qc, n) for n in QUARTER_CAR_NAMES})
+        try:
+            lines += [f"{n} = {_checked(n, v)!r}" for n, v in values.items()]
+        except ValueError as e:
+            raise ValueError(f"{target}: not written: {e}") from None
+    else:  # another model's parameters (the flexible ring's): every field, as it is
+        lines.append(f"# model parameters: {type(tyre).__name__}")
+        for n, v in vars(tyre).items():
+            v = int(v) if isinstance(v, int) else float(v)
+            if not math.isfinite(v):
+                raise ValueError(f"{target}: not written: {n} = {v!r} must be finite")
+            lines.append(f"{n} = {v!r}")
     text = "\n".join(lines) + "\n"
 
     folder = os.path.dirname(os.path.abspath(target))

@@ -77,7 +77,7 @@ class Scenario:
 def _positive(name, v, allow_zero=False):
     if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         rule = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"--{name} = {v!r} must be a finite number {rule}")
+        raise ValueError(f"{name} = {v!r} must be a finite number {rule}")
     return float(v)
 
 
@@ -124,10 +124,10 @@ def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
     """The scenario's integration step (s), checked against the output sampling and the tyre's fastest mode."""
     explicit = scn.dt is not None
     dt = _positive("dt", scn.dt) if explicit else Solver().dt
-    what = f"--dt = {dt:g} s" + ("" if explicit else " (the default)")
+    what = f"dt = {dt:g} s" + ("" if explicit else " (the default)")
     n_samples = int(round(scn.duration * scn.sample_rate)) + 1  # as simulate.sample_times
     if not 2 <= n_samples <= MAX_SAMPLES:
-        raise ValueError(f"--sample-rate = {scn.sample_rate:g} Hz over --duration {scn.duration:g} s gives "
+        raise ValueError(f"sample_rate = {scn.sample_rate:g} Hz over duration {scn.duration:g} s gives "
                          f"{n_samples} output samples; it must give 2 .. {MAX_SAMPLES}")
     if dt > (1.0 + 1e-9) / scn.sample_rate:
         raise ValueError(f"{what} must be <= 1 / --sample-rate = {1.0 / scn.sample_rate:g} s "
@@ -172,12 +172,12 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None,
         d = load_params_file(name_or_file)
         missing = [n for n in PARAM_NAMES if n not in d]
         if missing:
-            raise ValueError(f"--tyre {name_or_file}: a tyre file needs every parameter; missing {', '.join(missing)}")
+            raise ValueError(f"tyre = {name_or_file!r}: a tyre file needs every parameter; missing {', '.join(missing)}")
         p = TyreParams.from_dict(d)
         qc_names = [n for n in QuarterCarParams.__annotations__ if n in d]
         qc = QuarterCarParams(**{n: d[n] for n in qc_names}) if len(qc_names) == 4 else None
     else:
-        raise ValueError(f"--tyre {name_or_file!r} is neither a built-in tyre ({', '.join(TYRE_NAMES)}) nor a file")
+        raise ValueError(f"tyre = {name_or_file!r} is neither a built-in tyre ({', '.join(TYRE_NAMES)}) nor a file")
     if params_file is not None:
         overrides = load_params_file(params_file)
         qc_names = tuple(QuarterCarParams.__annotations__)
@@ -205,7 +205,7 @@ def speed_range(scn: Scenario, p: TyreParams, profile_end: Optional[float] = Non
                              f"road than the {'file' if profile_end is not None else 'sample limit'} holds "
                              f"(at most {fits:.4g} km/h)")
         hi = max(fits, lo)
-    return lo, hi
+    return float(lo), float(hi)
 
 
 def build_road(scn: Scenario, p: TyreParams):
@@ -217,16 +217,16 @@ def build_road(scn: Scenario, p: TyreParams):
             if k not in allowed:
                 raise ValueError(f"road option --{k} does not apply to --road {scn.road} (it takes {', '.join('--' + a for a in allowed)})")
         if scn.road == "step" and "height" not in opts:
-            raise ValueError("--road step needs --height (the step height, m; > 0)")
+            raise ValueError("road = 'step' needs the road option --height (the step height, m; > 0)")
         t_obs = scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle
         if not (0 <= t_obs <= scn.duration):
-            raise ValueError(f"--t-obstacle = {t_obs!r} must lie within 0 .. --duration ({scn.duration:g} s)")
+            raise ValueError(f"t_obstacle = {t_obs!r} must lie within 0 .. duration ({scn.duration:g} s)")
         reach = float(p.a_e) + float(p.l_s) + 0.05
         travel = scn.speed * max(t_obs, scn.duration - t_obs)
         n_road = 2.0 * (travel + reach) / roads.DEFAULT_DX
         if n_road > MAX_ROAD_SAMPLES:
             raise ValueError(
-                f"--speed = {scn.speed_kmh:g} km/h over --duration {scn.duration:g} s needs {2 * (travel + reach):.4g} m "
+                f"speed_kmh = {scn.speed_kmh:g} km/h over duration {scn.duration:g} s needs {2 * (travel + reach):.4g} m "
                 f"of road, {n_road:.3g} samples at {roads.DEFAULT_DX:g} m (at most {MAX_ROAD_SAMPLES:.3g}): "
                 f"lower the speed or the duration")
         # the road serves every speed of the range
@@ -238,20 +238,20 @@ def build_road(scn: Scenario, p: TyreParams):
         if opts:
             raise ValueError(f"road options ({', '.join(opts)}) apply to built-in roads only, not to --road {scn.road}")
         if not os.path.isfile(scn.road):
-            raise ValueError(f"--road {scn.road!r} is neither a built-in road ({', '.join(ROAD_NAMES)}) nor a CSV file")
+            raise ValueError(f"road = {scn.road!r} is neither a built-in road ({', '.join(ROAD_NAMES)}) nor a CSV file")
         if scn.t_obstacle is not None:
-            raise ValueError(f"--t-obstacle = {scn.t_obstacle!r} applies to built-in roads only, not to --road {scn.road} "
+            raise ValueError(f"t_obstacle = {scn.t_obstacle!r} applies to built-in roads only, not to road {scn.road} "
                              f"(a road file starts under the wheel at its first x)")
         try:
             profile = roads.from_csv(scn.road)
         except UnicodeDecodeError as e:
-            raise ValueError(f"--road {scn.road}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+            raise ValueError(f"road = {scn.road!r}: not UTF-8 text ({e.reason} at byte {e.start})") from None
         x = np.asarray(profile.x)
         x_start = float(x[0])
         z_start = float(np.asarray(profile.z)[0])
         if x_start + scn.speed * scn.duration > float(x[-1]):
             raise ValueError(
-                f"--road {scn.road}: the profile ends at x = {float(x[-1]):g} m but the wheel travels to "
+                f"road = {scn.road!r}: the profile ends at x = {float(x[-1]):g} m but the wheel travels to "
                 f"{x_start + scn.speed * scn.duration:g} m in --duration {scn.duration:g} s")
     eff = roads.envelope(profile, p.a_e, p.b_e, p.c_e, p.l_s)
     return profile, eff, x_start, z_start
@@ -260,17 +260,17 @@ def build_road(scn: Scenario, p: TyreParams):
 def check_common(scn: Scenario) -> None:
     """The checks every model shares: rig name, speed, load, duration, sample rate."""
     if scn.rig not in RIG_NAMES:
-        raise ValueError(f"--rig {scn.rig!r} is unknown: choose one of {', '.join(RIG_NAMES)}")
-    _positive("speed", scn.speed_kmh, allow_zero=True)
+        raise ValueError(f"rig = {scn.rig!r} is unknown: choose one of {', '.join(RIG_NAMES)}")
+    _positive("speed_kmh", scn.speed_kmh, allow_zero=True)
     _positive("load", scn.load)
     _positive("duration", scn.duration)
-    _positive("sample-rate", scn.sample_rate)
+    _positive("sample_rate", scn.sample_rate)
     if scn.max_speed_kmh is not None:
         v = _positive("max_speed_kmh", scn.max_speed_kmh)
         if v < scn.speed_kmh:
             raise ValueError(f"max_speed_kmh = {v:g} must be >= speed_kmh = {scn.speed_kmh:g}")
     if scn.duration > 60:
-        raise ValueError(f"--duration = {scn.duration:g} s must be <= 60 s")
+        raise ValueError(f"duration = {scn.duration:g} s must be <= 60 s")
 
 
 def build(scn: Scenario):
@@ -278,7 +278,7 @@ def build(scn: Scenario):
     from .model import MODEL_NAMES, get_model
 
     if scn.model not in MODEL_NAMES:
-        raise ValueError(f"--model {scn.model!r} is unknown here: choose one of {', '.join(MODEL_NAMES)}")
+        raise ValueError(f"model = {scn.model!r} is unknown here: choose one of {', '.join(MODEL_NAMES)}")
     return get_model(scn.model).build(scn)
 
 
@@ -303,24 +303,28 @@ def quiet_until(road, x_start: float, speed: float, duration: float) -> float:
 
 
 def simulate(scn: Scenario):
-    """Run one scenario. Returns `(trace_columns: dict[str, np.ndarray], summary: dict)`."""
+    """Run one scenario with its model. Returns `(trace_columns, summary, built)`.
+
+    The first call compiles and runs, the second (cached) only runs: `compile_s` is their
+    difference, `run_s` the second. The summary's model-specific part comes from
+    `AbstractTyreModel.summary`.
+    """
     t0 = time.perf_counter()
     b = build(scn)
     t1 = time.perf_counter()
-    compiled = b.run.lower(b.params, b.qc, b.road).compile()
+    jax.block_until_ready(b())
     t2 = time.perf_counter()
-    tr = jax.block_until_ready(compiled(b.params, b.qc, b.road))
+    tr = jax.block_until_ready(b())
     t3 = time.perf_counter()
     cols = trace_columns(tr, scn.rig)
     summary = {
         "model": scn.model, "tyre": scn.tyre, "rig": scn.rig, "road": scn.road,
         "road_options": dict(scn.road_options), "speed_kmh": scn.speed_kmh, "load_N": scn.load,
         "duration_s": scn.duration, "sample_rate_hz": scn.sample_rate,
-        "removed_parameters": list(b.cfg.removed),
         "ok": bool(tr.ok), "features": trace_features(cols),
-        "params": b.params.to_dict(), "quarter_car": b.qc.to_dict() if b.qc is not None else None,
-        "solver": {"kind": "fixed", "method": "Tsit5", "dt_s": b.dt, "t_start_s": b.t_start},
-        "build_s": t1 - t0, "compile_s": t2 - t1, "run_s": t3 - t2,
+        **b.model.summary(b),
+        "build_s": t1 - t0, "compile_s": max((t2 - t1) - (t3 - t2), 0.0), "run_s": t3 - t2,
+        "real_time_factor": (t3 - t2) / scn.duration,
     }
     return cols, summary, b
 

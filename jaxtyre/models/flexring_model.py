@@ -103,9 +103,9 @@ class FlexRingModel(AbstractTyreModel):
         from .flexring_tyres import flexring_tyre
 
         if scn.tyre not in TYRE_NAMES:
-            raise ValueError(f"--model flexring needs a built-in tyre ({', '.join(TYRE_NAMES)}), not --tyre {scn.tyre!r}")
+            raise ValueError(f"model = 'flexring' needs a built-in tyre ({', '.join(TYRE_NAMES)}), not tyre = {scn.tyre!r}")
         if scn.params_file is not None:
-            raise ValueError("--params applies to the rigid ring models; --model flexring is built from the tyre's data")
+            raise ValueError("params_file: only the rigid ring models take a parameter file; model flexring is built from the tyre's data")
         _, qc = load_tyre(scn.tyre, scn.load, None, rig=scn.rig)
         return flexring_tyre(scn.tyre, scn.segments, scn.blocks), qc
 
@@ -130,7 +130,28 @@ class FlexRingModel(AbstractTyreModel):
         return eqx.tree_at(lambda r: (r.speed, r.x_start), b.rig, (speed, x_start))
 
     def solve(self, b: Built, params, rig, mode: str) -> Trace:
-        return b.solver.solve(params, rig, b.road, b.extra)
+        return b.solver.solve(params, rig, b.road, b.extra)[0]
+
+    def summary(self, b: Built) -> dict:
+        p, sv = b.params, b.solver
+        return {"segments": p.n_seg, "blocks_per_segment": p.n_blocks,
+                "static": {"deflection_m": sv.static["deflection_m"], "contact_length_m": sv.contact_length_m,
+                           "load_N": float(b.rig.load)},
+                "solver": {"kind": "velocity Verlet + implicit friction", "dt_s": b.dt,
+                           "steps": sv.run.steps_per_sample * (len(sv.ts) - 1), "omega_max_rad_s": sv.omega_max,
+                           "stability_limit_s": sv.dt_limit, "start": f"steady rolling, {NEWTON_ITERS} traced Newton steps"},
+                "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()}}
+
+    def figures(self, b: Built, tr: Trace) -> dict:
+        from ..plots import belt_figure
+
+        _, qs = b.solver.solve(b.params, b.rig, b.road, b.extra)
+        i = int(np.argmax(np.asarray(tr.Fz)))
+        s = b.scenario
+        title = (f"flexring {s.tyre} {s.road} {s.speed_kmh:g} km/h {s.load:g} N, {b.params.n_seg} segments: "
+                 f"belt at the largest Fz")
+        return {"belt.png": belt_figure(b.params, b.profile, np.asarray(b.extra.q0), np.asarray(qs)[i],
+                                        float(np.asarray(tr.t)[i]), title)}
 
     def build(self, scn) -> Built:
         from .. import road as roads
@@ -149,20 +170,21 @@ class FlexRingModel(AbstractTyreModel):
         z_road0 = 0.0 if builtin else float(np.asarray(fb["profile"].z)[0])
         rig = FlexRig(spec.quarter_car, spec.speed, spec.m_rim, spec.m_body, spec.k_susp, spec.c_susp,
                       fb["static_load_N"], x_start, z_road0)
-        t_obs = (scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
+        t_obs = float(scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
         tp = fb["tyre_params"]
         lo_hi = speed_range(scn, tp) if builtin else speed_range(scn, tp, float(fb["profile"].x[-1]), x_start)
         sim = fb["sim"]
         ts = np.asarray(_sample_times(scn))
 
         def solve(params, rig_, road, start: FlexStart):
+            """(Trace, belt coordinates q at each sample)."""
             from ..flexring_sim import rolling_start
 
             q0, converged = _traced_start(params, road, rig_, start.q0)
             qd0 = rolling_start(params, q0, rig_.speed, rig_.speed / params.r_belt)
-            outs, _ = sim(params, road, q0, qd0, rig_)
+            outs, qs = sim(params, road, q0, qd0, rig_)
             tr = to_trace(outs, ts, q0)
-            return tr._replace(ok=tr.ok & converged)
+            return tr._replace(ok=tr.ok & converged), qs
 
         solver = FlexSolver(sim, jax.jit(solve), ts, fb["omega_max"], fb["dt_limit"], fb["static"],
                             fb["contact_length_m"])

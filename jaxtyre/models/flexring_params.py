@@ -212,9 +212,9 @@ def from_tyre(tp: TyreParams, pressure: float, tread_width: float, ei: float, kr
     """
     n_seg, n_blocks = int(n_seg), int(n_blocks)
     if not MIN_SEGMENTS <= n_seg <= MAX_SEGMENTS:
-        raise ValueError(f"--segments = {n_seg} must lie within {MIN_SEGMENTS} .. {MAX_SEGMENTS}")
+        raise ValueError(f"segments = {n_seg} must lie within {MIN_SEGMENTS} .. {MAX_SEGMENTS}")
     if not 1 <= n_blocks <= 20:
-        raise ValueError(f"--blocks = {n_blocks} must lie within 1 .. 20 (tread blocks per segment)")
+        raise ValueError(f"blocks = {n_blocks} must lie within 1 .. 20 (tread blocks per segment)")
     f = lambda name: float(getattr(tp, name))  # noqa: E731
     h = TREAD_DEPTH + TREAD_BASE
     R = f("r_free") - h

@@ -57,7 +57,7 @@ class RigidRingModel(AbstractTyreModel):
 
         p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
         if scn.rig == "quarter-car" and qc is None:
-            raise ValueError(f"--rig quarter-car needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, "
+            raise ValueError(f"rig = 'quarter-car' needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, "
                              f"k_susp, c_susp, m_unsprung in --params")
         if scn.rig == "quarter-car" and qc.m_unsprung <= float(p.m_ring + p.m_tread):
             raise ValueError(f"m_unsprung = {qc.m_unsprung:g} kg must exceed the tyre's ring + tread mass "
@@ -101,7 +101,7 @@ class RigidRingModel(AbstractTyreModel):
         from .. import road as roads
 
         builtin = scn.road in roads.BUILDERS
-        t_obs = (scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
+        t_obs = float(scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
         lo_hi = speed_range(scn, p) if builtin else speed_range(scn, p, float(profile.x[-1]), x_start)
         rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
         solver = Solver(dt=dt)
@@ -112,6 +112,11 @@ class RigidRingModel(AbstractTyreModel):
                                          adjoint=diffrax.ForwardMode(), t_start=t_start))
         info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs), ("solver", "diffrax Tsit5, fixed step"))
         return Built(self, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd), info)
+
+    def summary(self, b: Built) -> dict:
+        return {"removed_parameters": list(self.couplings.removed), "params": b.params.to_dict(),
+                "quarter_car": b.extra.to_dict() if b.extra is not None else None,
+                "solver": {"kind": "fixed", "method": "Tsit5", "dt_s": b.dt, "t_start_s": b.t_start}}
 
     def modes(self, b: Built) -> dict[str, list[dict]]:
         from .rigid_ring_modes import modes
