@@ -8,9 +8,9 @@ stable step), `flexring_params` / `flexring_tyres` (parameters from the tyre dat
   `flexring_scenario.contact_road`.
 - **Start**: the steady-rolling shape on the rig. At build time it is found by Newton's
   method in Python (`static_solve`, checked for convergence). Inside the solve it is
-  solved again for the parameters and speed of the call: `NEWTON_ITERS` step-limited
-  Newton iterations from the build's shape (translated to the call's start position),
-  under `stop_gradient`, then one Newton step $y^\* = y - J^{-1} r(y, \theta)$ with $J$
+  solved again for the parameters and speed of the call: step-limited Newton iterations
+  from the build's shape (translated to the call's start position) until the residual is
+  below `NEWTON_TIGHT` of the load (at most `NEWTON_ITERS`), under `stop_gradient`, then one Newton step $y^\* = y - J^{-1} r(y, \theta)$ with $J$
   held constant, which gives the implicit-function derivative
   $\partial y^\*/\partial\theta = -J^{-1}\,\partial r/\partial\theta$ exactly at convergence.
   A call whose residual stays above `NEWTON_TOL` of the load returns `ok = False`.
@@ -34,7 +34,8 @@ import numpy as np
 from ..model import AbstractTyreModel, Built
 from ..simulate import Trace
 
-NEWTON_ITERS = 12  # traced Newton iterations of the start (from the build's converged shape)
+NEWTON_ITERS = 12  # at most this many traced Newton iterations of the start (from the build's shape)
+NEWTON_TIGHT = 1e-10  # of the load: they stop once the residual is below it
 NEWTON_TOL = 1e-6  # of the load: the traced start's residual beyond it marks the trace not ok
 
 #: Parameters of the flexible ring a fit may move (all > 0 in every built-in tyre).
@@ -77,13 +78,22 @@ def _traced_start(p, road, rig, guess):
     sg = jax.lax.stop_gradient
     p_, x_, load_, spin_, road_ = sg(p), sg(x_r), sg(rig.load), sg(spin), sg(road)
 
-    def body(y, _):
+    tight = NEWTON_TIGHT * jnp.maximum(load_, 1.0)
+
+    def cond(c):
+        _, it, res = c
+        return (it < NEWTON_ITERS) & (res > tight)
+
+    def body(c):
+        y, it, _ = c
         r, J = _newton_parts(p_, road_, y, x_, load_, spin_)
         step = jnp.linalg.solve(J, -r)
         scale = jnp.minimum(1.0, 2e-3 / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
-        return y + scale * step, None
+        return y + scale * step, it + 1, jnp.max(jnp.abs(r))
 
-    y, _ = jax.lax.scan(body, sg(y), None, length=NEWTON_ITERS)
+    # iterate until the residual is below NEWTON_TIGHT of the load (from the build's shape at
+    # the build's parameters: one or two steps); never differentiated (stop_gradient)
+    y, _, _ = jax.lax.while_loop(cond, body, (sg(y), jnp.asarray(0), jnp.asarray(jnp.inf, dtype=y.dtype)))
     y = sg(y)
     r, J = _newton_parts(p, road, y, x_r, rig.load, spin)
     y = y - jnp.linalg.solve(sg(J), r)  # value unchanged at convergence; carries dy/dtheta
@@ -139,7 +149,7 @@ class FlexRingModel(AbstractTyreModel):
                            "load_N": float(b.rig.load)},
                 "solver": {"kind": "velocity Verlet + implicit friction", "dt_s": b.dt,
                            "steps": sv.run.steps_per_sample * (len(sv.ts) - 1), "omega_max_rad_s": sv.omega_max,
-                           "stability_limit_s": sv.dt_limit, "start": f"steady rolling, {NEWTON_ITERS} traced Newton steps"},
+                           "stability_limit_s": sv.dt_limit, "start": f"steady rolling, traced Newton to {NEWTON_TIGHT:g} of the load"},
                 "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()}}
 
     def figures(self, b: Built, tr: Trace) -> dict:
