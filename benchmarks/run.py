@@ -540,26 +540,30 @@ def worker_float32(a):
 
 
 def worker_flexring(a):
-    """The 100-segment flexible ring cleat pass (frey_ps2, 10 km/h, 5778 N, 0.5 s): run time / simulated time."""
+    """The 100-segment flexible ring cleat pass (frey_ps2, 10 km/h, 5778 N, 0.5 s) through the model
+    interface (`jt.build(...)()`: the traced steady-rolling start and the Verlet scan): run time /
+    simulated time."""
     import jax
 
-    import jaxtyre  # noqa: F401
-    from jaxtyre.flexring_scenario import simulate_flex
-    from jaxtyre.scenario import Scenario
+    import jaxtyre as jt
 
     out = {}
     for n_seg in (100, 200):
-        scn = Scenario(model="flexring", segments=n_seg)
-        _, s, b = simulate_flex(scn)  # builds, compiles and runs once (timed)
-        args = (b["params"], b["road"], b["q0"], b["qd0"])
-        runs = [s["run_s"]]
-        for _ in range(2):
+        scn = jt.Scenario(model="flexring", segments=n_seg)
+        t0 = time.perf_counter()
+        b = jt.build(scn)
+        t1 = time.perf_counter()
+        jax.block_until_ready(b())  # compiles and runs once
+        t2 = time.perf_counter()
+        runs = []
+        for _ in range(3):
             t = time.perf_counter()
-            jax.block_until_ready(b["compiled"](*args))
+            jax.block_until_ready(b())
             runs.append(time.perf_counter() - t)
-        out[str(n_seg)] = {"build_s": s["build_s"], "compile_s": s["compile_s"], "run_s": runs, "rtf": min(runs) / scn.duration,
-                           "dt_s": b["sim"].dt, "steps": b["sim"].steps_per_sample * round(scn.duration * scn.sample_rate),
-                           "us_per_step": 1e6 * min(runs) / (b["sim"].steps_per_sample * round(scn.duration * scn.sample_rate))}
+        steps = b.solver.run.steps_per_sample * round(scn.duration * scn.sample_rate)
+        out[str(n_seg)] = {"build_s": t1 - t0, "compile_s": (t2 - t1) - min(runs), "run_s": runs,
+                           "rtf": min(runs) / scn.duration, "dt_s": b.dt, "steps": steps,
+                           "us_per_step": 1e6 * min(runs) / steps}
     return out
 
 
@@ -603,23 +607,17 @@ def run_worker(kind, extra, n_devices=None, pin_one_core=False, timeout=None, en
 _CLI_WRAPPER = r"""
 import os, sys, time
 T0 = float(os.environ["JAXTYRE_BENCH_T0"])
-import jaxtyre.scenario as S
-_build = S.build
-class _Lowered:
-    def __init__(self, low): self.low = low
-    def compile(self):
-        c = self.low.compile()
-        def first(*a):
-            sys.stderr.write(f"JAXTYRE_BENCH_FIRST_SIM {time.time() - T0!r}\n"); sys.stderr.flush()
-            return c(*a)
-        return first
-class _Run:
-    def __init__(self, j): self.j = j
-    def lower(self, *a): return _Lowered(self.j.lower(*a))
-    def __call__(self, *a): return self.j(*a)
-def build(scn):
-    b = _build(scn); b.run = _Run(b.run); return b
-S.build = build
+import jax
+import jaxtyre.model as M
+_call = M.Built.__call__
+_done = []
+def call(self, *a, **k):
+    out = _call(self, *a, **k)
+    if not _done:  # the first simulation's end: imports, build, compilation (or cache load) and one run
+        jax.block_until_ready(out); _done.append(1)
+        sys.stderr.write(f"JAXTYRE_BENCH_FIRST_SIM {time.time() - T0!r}\n"); sys.stderr.flush()
+    return out
+M.Built.__call__ = call
 from jaxtyre.cli import main
 sys.exit(main(sys.argv[1:]))
 """
