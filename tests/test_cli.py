@@ -58,6 +58,11 @@ def read_trace(folder) -> tuple[list[str], dict[str, np.ndarray]]:
     return header, {name: data[:, i] for i, name in enumerate(header)}
 
 
+def read_json(path) -> dict:
+    with open(path) as fh:
+        return json.load(fh)
+
+
 def read_summary(folder) -> dict:
     with open(os.path.join(folder, "summary.json")) as fh:
         return json.load(fh)
@@ -157,12 +162,80 @@ def test_acceptance_cleat(model, tmp_path_factory):
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
 
 
+def _free_decay_poles(y, dt, rel_tol=1e-6):
+    """Matrix pencil (Hua & Sarkar 1990): the damped poles in a free decay.
+
+    Returns [(damped frequency Hz, decay rate 1/s, amplitude)], one per conjugate pair,
+    ascending in frequency. The rank is cut where the Hankel matrix's singular values fall
+    below `rel_tol` of the largest (the traces are round-trip exact floats, so noise-free).
+    """
+    n = len(y)
+    L = n // 3
+    Y = np.array([y[i:i + L + 1] for i in range(n - L)])
+    _, s, vh = np.linalg.svd(Y, full_matrices=False)
+    V = vh[: int(np.sum(s > rel_tol * s[0]))].T
+    z = np.linalg.eigvals(np.linalg.pinv(V[:-1]) @ V[1:]).astype(complex)
+    amp = np.linalg.lstsq(np.vander(z, n, increasing=True).T, y.astype(complex), rcond=None)[0]
+    poles = np.log(z) / dt
+    return sorted((abs(q.imag) / (2 * np.pi), -q.real, abs(a)) for q, a in zip(poles, amp) if q.imag > 0)
+
+
 def test_models_differ_where_they_should(tmp_path_factory):
-    """RRT8 deletes the ring's rotational coupling, RRT7 also c_z: the traces are not copies."""
-    fz = {m: read_trace(acceptance_run(m, tmp_path_factory))[1]["Fz_N"] for m in ("rrt10", "rrt8", "rrt7")}
-    assert np.max(np.abs(fz["rrt10"] - fz["rrt8"])) > 1.0
-    assert np.max(np.abs(fz["rrt8"] - fz["rrt7"])) > 1e-3
-    removed = {m: read_summary(acceptance_run(m, tmp_path_factory))["removed_parameters"] for m in fz}
+    """What each deletion removes shows in the free vibration after the cleat, against the
+    modes of the linearised model (`jaxtyre modes`, an eigenanalysis independent of the
+    time integration).
+
+    After the rear cam leaves the cleat (the impact window ends at 0.308 s) the tyre rings
+    freely on the flat road; the matrix pencil over 0.31 .. 0.45 s gives its poles.
+    - Fz rings in the loaded belt-vertical mode. RRT7 has no c_z: it decays slower
+      (measured 94.4 vs 106.7 1/s; modes: zeta 0.197 vs 0.222 at 75.8 Hz, 93.8 vs 105.7 1/s).
+    - Fx of RRT10 carries the belt wind-up mode (modes: 59.2 Hz, zeta 0.209, so damped
+      57.9 Hz, 77.7 1/s; measured 57.93 Hz, 77.7 1/s); RRT8 and RRT7 (rotation rigid) have
+      no pole between 45 and 75 Hz at all (theirs: rim rotation 31.8 Hz, fore-aft 110 Hz).
+    Tolerances: the pencil on noise-free traces matches the eigenvalues to < 1 % (measured);
+    asserted at 3 % on frequency and 5 % on decay rate.
+    """
+    cols = {m: read_trace(acceptance_run(m, tmp_path_factory))[1] for m in ("rrt10", "rrt8", "rrt7")}
+    predicted = {}
+    for m in cols:
+        out = tmp_path_factory.mktemp(f"modes_{m}")
+        rc, _, err = cli("modes", "--model", m, "--tyre", "frey_ps2", "--load", LOAD, "--out", out)
+        assert rc == 0, err
+        loaded = read_json(out / "modes.json")["loaded"]
+        predicted[m] = {d["name"]: d for d in loaded}
+
+    def damped(d):  # (damped frequency Hz, decay rate 1/s) of a mode from `jaxtyre modes`
+        wn = 2 * np.pi * d["frequency_hz"]
+        z = d["damping_ratio"]
+        return wn * np.sqrt(1 - z * z) / (2 * np.pi), z * wn
+
+    poles = {}
+    for m, c in cols.items():
+        t = c["t_s"]
+        w = (t >= 0.31) & (t <= 0.45)
+        dt = float(t[1] - t[0])
+        poles[m] = {"Fz": _free_decay_poles(c["Fz_N"][w] - c["Fz_N"][-1], dt),
+                    "Fx": _free_decay_poles(c["Fx_N"][w], dt)}
+
+    # vertical damping: the Fz ring-down's decay rate, and RRT7's lack of c_z
+    sigma = {}
+    for m in cols:
+        f_p, s_p = damped(predicted[m]["belt vertical (ring z)"])
+        f, s, _ = max(poles[m]["Fz"], key=lambda p: p[2])  # the dominant pole
+        assert f == pytest.approx(f_p, rel=0.03) and s == pytest.approx(s_p, rel=0.05), (m, f, s, f_p, s_p)
+        sigma[m] = s
+    assert sigma["rrt7"] < 0.95 * sigma["rrt10"], sigma  # c_z absent: slower decay (measured 0.885)
+    assert sigma["rrt7"] < 0.95 * sigma["rrt8"], sigma
+
+    # the wind-up mode: in RRT10's Fx, absent from the rigid-rotation models
+    f_w, s_w = damped(predicted["rrt10"]["belt windup (ring rotation)"])
+    near = [p for p in poles["rrt10"]["Fx"] if abs(p[0] / f_w - 1) < 0.03]
+    assert len(near) == 1 and near[0][1] == pytest.approx(s_w, rel=0.05), (poles["rrt10"]["Fx"], f_w, s_w)
+    assert near[0][2] > 1.0  # N: a real share of the ringing (measured 8 N beside 71 N of rim rotation)
+    for m in ("rrt8", "rrt7"):
+        assert "belt windup (ring rotation)" not in predicted[m]
+        assert not [p for p in poles[m]["Fx"] if 45.0 < p[0] < 75.0], (m, poles[m]["Fx"])
+    removed = {m: read_summary(acceptance_run(m, tmp_path_factory))["removed_parameters"] for m in cols}
     assert removed["rrt10"] == []
     assert set(removed["rrt8"]) == {"k_theta", "c_theta"}
     assert set(removed["rrt7"]) == {"k_theta", "c_theta", "c_z"}
