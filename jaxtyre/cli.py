@@ -7,6 +7,12 @@
 | 0 | done: every output file written |
 | 2 | bad input: one line on stderr naming the value and the rule; nothing written into --out |
 | 3 | the simulation failed (a force non-finite or beyond `jaxtyre.simulate.MAX_FORCE`, or the solver stopped): one line on stderr naming what failed, where and when; `simulate` withholds its trace (no trace.csv, no trace.png) and writes only `summary.json` with `"ok": false` and that line as `"failure"` |
+| 4 | an output could not be written (full disk, no permission, a file where --out's folder should be): one line on stderr, `jaxtyre CMD: error: cannot write --out DIR: REASON`; no temporary file is left, and `simulate` and `fit` remove the result files they had already replaced in this run (a folder never mixes two runs; `fit` keeps `checkpoint.npz` for `--resume`) |
+
+Two processes never write one --out at once: each command holds `--out/.jaxtyre.lock`
+(`flock`; released by the kernel even when the process is killed) while it writes, `fit`
+for its whole run (its `checkpoint.npz` is rewritten every generation). The second one
+ends with status 2: `--out DIR is in use by another jaxtyre process (pid N)`.
 
 Bad input ends a command with exit status 2 and one line on stderr that names the
 value and the rule; every output file is written to a unique temporary name and renamed
@@ -17,17 +23,20 @@ library `SimulationFailed` (`jaxtyre.failure`) ends it with exit status 3. No tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
 import time
 
 from .failure import SimulationFailed, check_trace, describe_failure
+from .io.results import FolderLock, OutputError
 from .io.results import write_csv, write_json, write_table  # noqa: F401 (also importable from here)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_SIMULATION_FAILED = 3
+EXIT_OUTPUT_FAILED = 4
 
 
 class _Parser(argparse.ArgumentParser):
@@ -48,11 +57,47 @@ def _enable_compilation_cache() -> None:
 
 # ----------------------------------------------------------------------------- writing
 
-def _prepare_out(path: str) -> str:
+#: the --out locks this process holds (released when the command returns: `_run`)
+_HELD_LOCKS: dict = {}
+
+
+def _lock_out(path: str, names=()) -> FolderLock:
+    """Make --out and lock it for this command (once per folder; see the module docstring)."""
+    key = os.path.realpath(path)
+    if key not in _HELD_LOCKS:
+        _HELD_LOCKS[key] = FolderLock(path, "--out", names).acquire()
+    return _HELD_LOCKS[key]
+
+
+def _prepare_out(path: str, names=()) -> str:
     if os.path.exists(path) and not os.path.isdir(path):
         raise ValueError(f"--out {path!r} exists and is not a folder")
-    os.makedirs(path, exist_ok=True)
+    _lock_out(path, names)
     return path
+
+
+@contextlib.contextmanager
+def _writing(out: str, names):
+    """Write results; on an `OSError` remove the files of `names` this run may already have
+    replaced (so --out never holds a mix of two runs) and raise `OutputError`."""
+    try:
+        yield
+    except OSError as e:
+        _withhold(out, names)
+        raise e if isinstance(e, OutputError) else OutputError(e.errno, e.strerror or str(e), out) from None
+
+
+def _run(command, a) -> int:
+    """Run one command: an unwritable output ends it with status 4 and one line; the
+    command's --out locks are released whatever happens."""
+    try:
+        return command(a)
+    except OutputError as e:
+        sys.stderr.write(f"jaxtyre {a.command}: error: cannot write --out {a.out}: {e.strerror}\n")
+        return EXIT_OUTPUT_FAILED
+    finally:
+        while _HELD_LOCKS:
+            _HELD_LOCKS.popitem()[1].release()
 
 
 # ----------------------------------------------------------------------------- arguments
@@ -105,7 +150,7 @@ def _withhold(out: str, names) -> None:
     for name in names:
         try:
             os.unlink(os.path.join(out, name))
-        except FileNotFoundError:
+        except OSError:  # absent, or the folder itself is not writable
             pass
 
 
@@ -120,7 +165,8 @@ def cmd_simulate(a) -> int:
     scn = _scenario(a)
     cols, summary, b = simulate(scn)
     failure = describe_failure(cols["t_s"], cols["Fx_N"], cols["Fz_N"], summary["ok"], _solver_text(summary["solver"]))
-    out = _prepare_out(a.out)
+    names = ("trace.csv", "trace.png", "belt.png", "summary.json")
+    out = _prepare_out(a.out, names)
     if failure is not None:
         # the trace is withheld; summary.json says what happened (ok false, the stderr line)
         line = f"jaxtyre simulate: simulation failed: {failure}"
@@ -128,17 +174,19 @@ def cmd_simulate(a) -> int:
         summary["ok"] = False
         summary["failure"] = line
         summary["wall_s"] = time.perf_counter() - t0
-        write_json(os.path.join(out, "summary.json"), summary)
+        with _writing(out, names):
+            write_json(os.path.join(out, "summary.json"), summary)
         sys.stderr.write(line + "\n")
         return EXIT_SIMULATION_FAILED
     summary["wall_s"] = time.perf_counter() - t0
-    write_csv(os.path.join(out, "trace.csv"), cols)
-    write_trace_png(os.path.join(out, "trace.png"), cols,
-                    f"{a.model} {a.tyre} {a.rig} {a.road} {a.speed:g} km/h {a.load:g} N")
-    for name, fig in b.model.figures(b, b()).items():  # the model's own figures (flexring: belt.png)
-        save_figure(fig, os.path.join(out, name))
-    summary["wall_s"] = time.perf_counter() - t0
-    write_json(os.path.join(out, "summary.json"), summary)
+    with _writing(out, names):
+        write_csv(os.path.join(out, "trace.csv"), cols)
+        write_trace_png(os.path.join(out, "trace.png"), cols,
+                        f"{a.model} {a.tyre} {a.rig} {a.road} {a.speed:g} km/h {a.load:g} N")
+        for name, fig in b.model.figures(b, b()).items():  # the model's own figures (flexring: belt.png)
+            save_figure(fig, os.path.join(out, name))
+        summary["wall_s"] = time.perf_counter() - t0
+        write_json(os.path.join(out, "summary.json"), summary)
     f = summary["features"]
     print(f"{a.model} {a.tyre}: Fz static {f['Fz_static_N']:.1f} N, max {f['Fz_max_N']:.1f} N; "
           f"Fx {f['Fx_min_N']:.1f} .. {f['Fx_max_N']:.1f} N; compile {summary['compile_s']:.2f} s, "
@@ -186,6 +234,13 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cpu-devices", type=_cpu_devices, default="auto",
                    help="split the CPU into this many JAX devices to shard the population (default: one per "
                         "core, unless XLA_FLAGS or JAX_NUM_CPU_DEVICES already set it)")
+    p.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="several processes (jax.distributed): process 0's address (default $JAXTYRE_COORDINATOR; "
+                        "under srun, SLURM's)")
+    p.add_argument("--num-processes", type=int, default=None,
+                   help="how many processes share the population (default $JAXTYRE_NUM_PROCESSES, SLURM_NTASKS, 1)")
+    p.add_argument("--process-id", type=int, default=None,
+                   help="this process, 0 .. N-1; process 0 writes --out (default $JAXTYRE_PROCESS_ID, SLURM_PROCID)")
 
 
 def _cpu_devices(s: str):
@@ -202,11 +257,13 @@ def _cpu_devices(s: str):
 _cpu_devices.__name__ = "int"  # argparse's message for a bad value: "invalid int value"
 
 
+FIT_FILES = ("fitted.toml", "history.csv", "summary.json", "fit.png")
+
+
 def cmd_fit(a) -> int:
+    from . import distributed
     from .fit import FitOptions, run_fit
     from .identify import DEFAULT_FREE, load_bounds
-    from .paramfile import write_params_file
-    from .plots import write_fit_png
 
     t0 = time.perf_counter()
     if os.path.exists(a.out) and not os.path.isdir(a.out):
@@ -218,27 +275,38 @@ def cmd_fit(a) -> int:
                       refine_patience=a.refine_patience, seed=a.seed,
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
-                      progress=not a.no_progress)
+                      progress=not a.no_progress and distributed.is_main(),
+                      # --out is locked (on process 0) for the whole run once the input is checked
+                      on_start=lambda: _lock_out(a.out, FIT_FILES + ("checkpoint.npz",)))
     r = run_fit(opts)
-    out = _prepare_out(a.out)
+    # process 0 writes; the others wait for it and end with its outcome
+    distributed.on_main(lambda: _write_fit(a, r, t0))
+    return EXIT_OK
+
+
+def _write_fit(a, r, t0) -> None:
+    from .paramfile import write_params_file
+    from .plots import write_fit_png
+
+    out = _prepare_out(a.out, FIT_FILES)
     s = r["summary"]
-    write_params_file(os.path.join(out, "fitted.toml"), r["params"], None,
-                      f"jaxtyre fit: {a.model} on {', '.join(a.measured)}; loss {s['loss_final']:.6g}")
-    rows = {"phase": [], "step": [], "best_loss": [], "mean_loss": [], "diverged": [], "wall_s": []}
-    for g, best, mean, div, wall in r["history"]:
-        for k, v in zip(rows, (0, g, best, mean, div, wall)):
-            rows[k].append(v)
-    for k_step, best in r["refine_history"]:
-        for k, v in zip(rows, (1, k_step, best, float("nan"), 0, float("nan"))):
-            rows[k].append(v)
-    write_csv(os.path.join(out, "history.csv"), rows)
-    write_fit_png(os.path.join(out, "fit.png"), r["tests"], r["history"], r["refine_history"])
-    s["tests"] = [{k: v for k, v in t.items() if k != "trace"} for t in r["tests"]]
-    s["wall_s"] = time.perf_counter() - t0
-    write_json(os.path.join(out, "summary.json"), s)
+    with _writing(out, FIT_FILES):
+        write_params_file(os.path.join(out, "fitted.toml"), r["params"], None,
+                          f"jaxtyre fit: {a.model} on {', '.join(a.measured)}; loss {s['loss_final']:.6g}")
+        rows = {"phase": [], "step": [], "best_loss": [], "mean_loss": [], "diverged": [], "wall_s": []}
+        for g, best, mean, div, wall in r["history"]:
+            for k, v in zip(rows, (0, g, best, mean, div, wall)):
+                rows[k].append(v)
+        for k_step, best in r["refine_history"]:
+            for k, v in zip(rows, (1, k_step, best, float("nan"), 0, float("nan"))):
+                rows[k].append(v)
+        write_csv(os.path.join(out, "history.csv"), rows)
+        write_fit_png(os.path.join(out, "fit.png"), r["tests"], r["history"], r["refine_history"])
+        s["tests"] = [{k: v for k, v in t.items() if k != "trace"} for t in r["tests"]]
+        s["wall_s"] = time.perf_counter() - t0
+        write_json(os.path.join(out, "summary.json"), s)
     print(f"fit {a.model}: loss {s['loss_initial']:.4g} -> {s['loss_search']:.4g} (search) -> {s['loss_final']:.4g}; "
           f"{s['evaluations']} evaluations, {s['wall_s']:.1f} s -> {out}")
-    return 0
 
 
 def _add_modes_args(p: argparse.ArgumentParser) -> None:
@@ -393,8 +461,12 @@ def main(argv=None) -> int:
             import jax
 
             jax.config.update("jax_num_cpu_devices", n_cpu)  # before the backend starts
+        if a.command == "fit":  # several processes: join them before the backend starts too
+            from .distributed import initialize
+
+            initialize(a.coordinator, a.num_processes, a.process_id)
         _enable_compilation_cache()
-        return COMMANDS[a.command][2](a)
+        return _run(COMMANDS[a.command][2], a)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
         msg = as_flags(" ".join(str(e).split()))
         sys.stderr.write(f"jaxtyre {a.command}: error: {msg}\n")

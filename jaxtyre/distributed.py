@@ -100,7 +100,8 @@ def initialize(coordinator: Optional[str] = None, num_processes=None, process_id
     try:
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
     except Exception as e:  # a jaxlib without gloo: say so, do not go on with a silent single process
-        raise RuntimeError(f"this jaxlib has no gloo CPU collectives ({e})") from None
+        raise ValueError(f"--num-processes {s.get('num_processes', '(SLURM)')}: this jaxlib has no gloo CPU "
+                         f"collectives ({e})") from None
     if s.get("slurm"):
         jax.distributed.initialize(initialization_timeout=timeout_s)
     else:

@@ -15,14 +15,17 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import jax
 import numpy as np
 
 from . import features as feat
 from .failure import check_trace
-from .identify import DEFAULT_FREE, Space, build_test, make_objective, population_evaluator, refine, search
+from . import distributed
+from .identify import (DEFAULT_FREE, Space, build_test, make_objective, member, population_evaluator, refine,
+                       search)
+from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
 from .scenario import Scenario, build
@@ -49,6 +52,10 @@ class FitOptions:
     checkpoint: Optional[str] = None
     resume: bool = False
     progress: bool = True
+    #: called (on process 0) once the input is checked, before anything is written: the CLI
+    #: locks --out here (`io.results.FolderLock`); None: the checkpoint's folder is locked
+    #: for the run when there is a checkpoint
+    on_start: Optional[Callable[[], object]] = None
 
 
 def default_cpu_devices() -> Optional[int]:
@@ -152,7 +159,7 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
     def evaluate_one(u):
         """Exact loss and forces of one point (the population all at u: no compile of its own)."""
         losses, forces = evaluate(np.tile(np.asarray(u, float), (opts.population, 1)))
-        return float(np.asarray(losses)[0]), jax.tree_util.tree_map(lambda x: np.asarray(x)[0], forces)
+        return float(np.asarray(losses)[0]), member(evaluate, forces, 0)
 
     loss_initial, forces_initial = evaluate_one(u0)
     for t, (fx, fz, ok) in zip(tests, forces_initial):  # members may fail; the start may not
@@ -161,8 +168,23 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
     t_setup = time.perf_counter()
     meta = {"measured": list(opts.measured), "free": list(free), "loss": opts.loss, "model": opts.scenario.model,
             "tyre": opts.scenario.tyre, "generations_total": opts.generations}
-    if opts.checkpoint:
-        os.makedirs(os.path.dirname(os.path.abspath(opts.checkpoint)), exist_ok=True)  # input is valid now
+    own_lock = None
+    if opts.on_start is None and opts.checkpoint:  # the Python API: one run per checkpoint folder
+        own_lock = FolderLock(os.path.dirname(os.path.abspath(opts.checkpoint)), "checkpoint folder",
+                              (os.path.basename(opts.checkpoint),))
+    # input is valid now: lock (and make) the output folder, on process 0 only
+    distributed.on_main(opts.on_start if opts.on_start is not None else
+                        (own_lock.acquire if own_lock is not None else (lambda: None)))
+    try:
+        return _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate, evaluate_one, u0,
+                                     loss_initial, forces_initial, meta)
+    finally:
+        if own_lock is not None:
+            own_lock.release()
+
+
+def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate, evaluate_one, u0, loss_initial,
+                          forces_initial, meta):
     res = search(evaluate, u0, opts.population, opts.generations, opts.seed, opts.algorithm, opts.std0,
                  opts.checkpoint, opts.resume, meta, opts.progress)
     t_search = time.perf_counter()
@@ -179,6 +201,9 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
                                       for k in range(1, opts.n_starts)])
         refined = refine(smooth, None, starts, opts.refine_steps, opts.lr, opts.progress,
                          patience=opts.refine_patience, tol=opts.refine_tol)
+        if distributed.process_count() > 1:  # replicated on every process; process 0's result decides
+            u_r, loss_r = distributed.broadcast((np.asarray(refined.u), np.asarray(refined.loss)))
+            refined = dataclasses.replace(refined, u=np.asarray(u_r), loss=float(loss_r))
     t_refine = time.perf_counter()
     u_final, loss_final, forces_final = u_best, loss_best, forces_best
     # kept only if it beats the search (by more than rounding: its first iterate is the search's best)
@@ -214,7 +239,7 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
             "evaluations": res.evaluations + (refined.evaluations if refined else 0),
             "population": opts.population, "generations": opts.generations, "refine_steps": opts.refine_steps,
             "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,
-            "free": list(free), "devices": evaluate.devices,
+            "free": list(free), "devices": evaluate.devices, "processes": distributed.process_count(),
             "refine_stopped_at": refined.stopped_at if refined else None,
             "fitted": {n: float(getattr(p_final, n)) for n in free},
             "initial": {n: float(getattr(base, n)) for n in free},

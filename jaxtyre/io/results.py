@@ -11,11 +11,104 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import fcntl
 import io
 import json
 import os
 import tempfile
-from typing import Iterator
+from typing import Iterator, Sequence
+
+
+class OutputError(OSError):
+    """An output file or folder could not be written; `strerror` says why, `filename` where."""
+
+
+def _output_error(e: OSError, path: str) -> OutputError:
+    if isinstance(e, OutputError):
+        return e
+    return OutputError(e.errno, e.strerror or str(e), path)
+
+
+LOCK_NAME = ".jaxtyre.lock"
+
+
+class FolderLock:
+    """An exclusive lock on an output folder: `acquire()` makes the folder and takes
+    `FOLDER/.jaxtyre.lock` (`flock`, non-blocking) or raises `ValueError`
+    ("{what} FOLDER is in use by another jaxtyre process (pid N)"); `release()` removes
+    the file and unlocks. A process killed while holding it leaves at most the file
+    (no lock: the kernel drops it), which the next `acquire` takes over; it then also
+    removes the killed process's temporaries `.NAME.*` for the given `names`.
+    """
+
+    def __init__(self, folder: str, what: str = "--out", names: Sequence[str] = ()):
+        self.folder, self.what, self.names = folder, what, tuple(names)
+        self.path = os.path.join(folder, LOCK_NAME)
+        self.fd = None
+
+    def acquire(self) -> "FolderLock":
+        if self.fd is not None:
+            return self
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+        except OSError as e:
+            raise _output_error(e, self.folder) from None
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as e:
+                raise _output_error(e, self.path) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as e:
+                if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    os.close(fd)
+                    raise _output_error(e, self.path) from None
+                pid = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise ValueError(f"{self.what} {self.folder} is in use by another jaxtyre process "
+                                 f"(pid {pid})") from None
+            try:  # the holder may have removed the file between our open and our flock
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+        self._remove_stale_temporaries()
+        return self
+
+    def _remove_stale_temporaries(self) -> None:
+        prefixes = tuple("." + os.path.splitext(n)[0] + "." for n in self.names if n.endswith(".npz"))
+        prefixes += tuple("." + n + "." for n in self.names)
+        try:
+            entries = os.listdir(self.folder)
+        except OSError:
+            return
+        for name in entries:
+            if name.startswith(prefixes):
+                with contextlib.suppress(OSError):
+                    os.unlink(os.path.join(self.folder, name))
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        with contextlib.suppress(OSError):
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+        self.fd = None
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
 
 
 def _umask() -> int:
@@ -31,17 +124,25 @@ def atomic_path(path: str, suffix: str = ".tmp") -> Iterator[str]:
     The block writes the temporary file (by name: `fig.savefig(tmp)`, `open(tmp, "w")`);
     `suffix` lets a writer that infers the format from the name see the right one
     (`".png"`). The result gets the permissions of a newly created file (0666 less the
-    umask), not `mkstemp`'s 0600. If the block raises, the temporary file is removed.
+    umask), not `mkstemp`'s 0600. If the block raises, the temporary file is removed (an
+    `OSError` comes out as `OutputError`).
     """
     folder = os.path.dirname(path) or "."
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=suffix)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=suffix)
+    except OSError as e:
+        raise _output_error(e, path) from None
     os.close(fd)
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise _output_error(e, path) from None
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
 
