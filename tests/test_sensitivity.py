@@ -92,11 +92,37 @@ def test_perturbation_batch_equals_single_runs(case, jac, pert):
                                    rtol=1e-8, atol=1e-12)
 
 
-def test_ranking_is_deterministic_and_order_free(case, jac, pert):
+def test_ranking_of_a_hand_made_case_and_order_free(case, jac, pert):
+    """A Jacobian and perturbation table built by hand, whose scores are known in closed form;
+    then the real ranking is unchanged by permuting the parameters.
+
+    Three features with scales (10, 100, 1000) N and four parameters:
+    - "a": |J| = (10, 100, 1000) -> s_j = 1;   |delta| = (2, 20, 200)  -> s_p = 0.2
+    - "b": s_j = 0.5, s_p = 0.5 (each column/row is half the scale)
+    - "c": s_j = 0.1, s_p = 1 (the perturbation's favourite, the Jacobian's least)
+    - "d": s_j = 0,   s_p = 0.2 (no slope at the base point: the combined score is 0)
+    Normalised by the largest (1 and 1): combined = sqrt(s_j s_p) = (0.447, 0.5, 0.316, 0):
+    b, the best compromise, ranks first, ahead of a (first by the Jacobian) and c (first by the
+    perturbation); d, flat at the base point, last.
+    """
+    scales = np.array([10.0, 100.0, 1000.0])
+    sj = {"a": 1.0, "b": 0.5, "c": 0.1, "d": 0.0}
+    sp = {"a": 0.2, "b": 0.5, "c": 1.0, "d": 0.2}
+    names = ("a", "b", "c", "d")
+    signs = np.array([1.0, -1.0, 1.0])  # the scores take magnitudes
+    J = np.stack([signs * sj[n] * scales for n in names], axis=1)  # (features, params)
+    delta = np.stack([-signs * sp[n] * scales for n in names])  # (params, features)
+    r = S.rank(names, J, delta, scales)
+    np.testing.assert_allclose(r.score_dlog, [sj[n] for n in names], rtol=1e-12)
+    np.testing.assert_allclose(r.score_perturb, [sp[n] for n in names], rtol=1e-12)
+    np.testing.assert_allclose(r.combined, [math.sqrt(sj[n] * sp[n]) for n in names], rtol=1e-12)
+    assert r.ordered() == ("b", "a", "c", "d")
+    assert list(r.rank) == [2, 1, 3, 4]
+    # the scores are relative: every column x 7 changes nothing
+    assert S.rank(names, 7 * J, 7 * delta, scales).ordered() == r.ordered()
+    # the real case: permuting the parameters permutes nothing in the order
+    r1 = _ranking(case[0], jac, pert)
     b = case[0]
-    r1, r2 = _ranking(b, jac, pert), _ranking(b, jac, pert)
-    assert r1.ordered() == r2.ordered()
-    np.testing.assert_array_equal(r1.rank, r2.rank)
     perm = np.random.default_rng(0).permutation(len(NAMES))
     scales = S.feature_scales(jac.values, jac.static, b.scenario.load)
     rp = S.rank([NAMES[i] for i in perm], jac.J[:, perm], (pert.perturbed - pert.base)[perm], scales)
