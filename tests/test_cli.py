@@ -162,7 +162,7 @@ def test_acceptance_cleat(model, tmp_path_factory):
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
 
 
-def _free_decay_poles(y, dt, rel_tol=1e-6):
+def free_decay_poles(y, dt, rel_tol=1e-6):
     """Matrix pencil (Hua & Sarkar 1990): the damped poles in a free decay.
 
     Returns [(damped frequency Hz, decay rate 1/s, amplitude)], one per conjugate pair,
@@ -214,8 +214,8 @@ def test_models_differ_where_they_should(tmp_path_factory):
         t = c["t_s"]
         w = (t >= 0.31) & (t <= 0.45)
         dt = float(t[1] - t[0])
-        poles[m] = {"Fz": _free_decay_poles(c["Fz_N"][w] - c["Fz_N"][-1], dt),
-                    "Fx": _free_decay_poles(c["Fx_N"][w], dt)}
+        poles[m] = {"Fz": free_decay_poles(c["Fz_N"][w] - c["Fz_N"][-1], dt),
+                    "Fx": free_decay_poles(c["Fx_N"][w], dt)}
 
     # vertical damping: the Fz ring-down's decay rate, and RRT7's lack of c_z
     sigma = {}

@@ -46,27 +46,37 @@ def undamped(p, mu=0.0):
     return p.replace(c_x=0.0, c_z=0.0, c_theta=0.0, c_vr=0.0, c_cr=0.0, c_contact=0.0, mu=mu)
 
 
-def test_static_deflection_equals_series_stiffness(frey):
-    """Start undeformed, axle lowered by the series-spring deflection: it settles at the load."""
-    delta = float(static_deflection(frey, LOAD))
-    k_series = 1 / (1 / frey.k_z + 1 / frey.k_vr + 1 / frey.k_contact)
-    # the series formula with the gravity of ring and tread added
-    gravity = frey.m_ring * G / frey.k_vr + (frey.m_ring + frey.m_tread) * G / frey.k_contact
-    assert delta - gravity == pytest.approx(LOAD / k_series, rel=1e-12)
+def test_settled_axle_force_equals_the_series_springs(frey):
+    """Fixed axle at r_free - d over a flat road, tyre undeformed at t = 0 (the tread pressed
+    d into the road, no spring loaded, Fz = 0): the dampers settle it in 1 s.
+
+    Closed form, by hand from the parameters: k_z, k_vr and k_contact in series carry Fz,
+    the ring's weight adds to the lower two, the tread's to the contact, and the three
+    deflections sum to d:
+        Fz / k_z + (Fz + m_b g) / k_vr + (Fz + (m_b + m_t) g) / k_c = d,
+    and the road carries Fz + (m_b + m_t) g. Three axle heights, none from the model's
+    static solution. Measured agreement 3e-15 (relative); asserted 1e-9.
+    """
     rig = FixedAxle(0.0, LOAD, 0.0)
 
-    def undeformed(p, qc):
-        z = jnp.asarray(0.0)
-        h = p.r_free - delta
-        y = TyreState(dx=z, vdx=z, z_b=p.r_free + z, vz_b=z, w_r=z, w_b=z, phi=z, u=z, v_t=z,
-                      z_t=z, vz_t=z, s=z)
-        return State(y, RigState(h + z, z, z, z)), Setup(h + z, z)
+    def undeformed(p, d):  # `d` (m) arrives as the simulator's qc argument
+        z = jnp.zeros_like(d)
+        h = p.r_free - d
+        y = TyreState(dx=z, vdx=z, z_b=h, vz_b=z, w_r=z, w_b=z, phi=z, u=z, v_t=z,
+                      z_t=h - p.r_free, vz_t=z, s=z)
+        return State(y, RigState(h, z, z, z)), Setup(h, z)
 
-    run = jax.jit(make_simulator(rig, RRT10, 1.0, 200.0, Solver(), initial=undeformed))
-    tr = run(frey, None, FLAT)
-    assert bool(tr.ok)
-    assert float(tr.Fz[0]) == pytest.approx(frey.k_z * delta, rel=1e-9)  # undeformed start is not static
-    assert float(tr.Fz[-1]) == pytest.approx(LOAD, rel=1e-4)
+    run = jax.jit(make_simulator(rig, RRT10, 1.0, 100.0, Solver(), initial=undeformed))
+    k_z, k_vr, k_c = float(frey.k_z), float(frey.k_vr), float(frey.k_contact)
+    w_b, w_t = float(frey.m_ring) * G, float(frey.m_tread) * G
+    for d in (0.010, 0.025, 0.040):
+        tr = run(frey, jnp.asarray(d), FLAT)
+        assert bool(tr.ok)
+        assert float(tr.Fz[0]) == 0.0  # it really starts away from equilibrium
+        fz = (d - w_b / k_vr - (w_b + w_t) / k_c) / (1 / k_z + 1 / k_vr + 1 / k_c)
+        assert float(tr.Fz[-1]) == pytest.approx(fz, rel=1e-9), d
+        assert float(tr.Fz_road[-1]) == pytest.approx(fz + w_b + w_t, rel=1e-9), d
+        assert float(static_deflection(frey, float(tr.Fz[-1]))) == pytest.approx(d, rel=1e-9)
 
 
 def test_static_start_is_in_equilibrium(frey):
@@ -136,14 +146,59 @@ def test_vmapped_and_single_runs_agree(frey):
         np.testing.assert_allclose(np.asarray(out.Fz[i]), np.asarray(one.Fz), rtol=1e-10, atol=1e-8)
 
 
-def test_quarter_car_static_and_bump(frey):
+def test_quarter_car_free_decay_matches_the_chain_eigenproblem(frey):
+    """Standing quarter car (V = 0, flat road), body lifted 5 mm from its static height, let go.
+
+    Independent: the hand-built vertical chain, body -(k_susp, c_susp)- rim -(k_z, c_z)- ring
+    -(k_vr, c_vr)- tread -(k_contact, c_contact)- ground, masses m_body, m_unsprung - m_ring -
+    m_tread, m_ring, m_tread; the damped eigenvalues of its 8 x 8 state matrix. (At V = 0 on a
+    flat road the fore-aft and rotational motions do not couple in.) The matrix pencil of the
+    simulated z_body and z_axle gives the body bounce (1.12 Hz, decay 2.21 1/s) and wheel hop
+    (10.36 Hz, 35.9 1/s). Measured agreement 1e-9; asserted 1e-6 (the 5th-order step's error).
+    """
+    from test_cli import free_decay_poles
+
+    qc = quarter_car("frey_ps2", LOAD)
+    rig = QuarterCar(0.0, LOAD, 0.0)
+
+    def lifted(p, qc):
+        (y, r), setup = rig.initial(p, qc)
+        return State(y, r._replace(z_s=r.z_s + 0.005)), setup
+
+    tr = jax.jit(make_simulator(rig, RRT10, 1.5, 1000.0, initial=lifted))(frey, qc, FLAT)
+    assert bool(tr.ok)
+    v = {n: float(getattr(frey, n)) for n in ("m_ring", "m_tread", "k_z", "k_vr", "k_contact", "c_z", "c_vr",
+                                               "c_contact")}
+    M = np.diag([float(qc.m_body), float(qc.m_unsprung) - v["m_ring"] - v["m_tread"], v["m_ring"], v["m_tread"]])
+
+    def chain(k):  # springs (dampers) between neighbours, the last to the ground
+        K = np.diag([0.0, 0.0, 0.0, k[3]])
+        for i in range(3):
+            K[i:i + 2, i:i + 2] += k[i] * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        return K
+
+    K = chain([float(qc.k_susp), v["k_z"], v["k_vr"], v["k_contact"]])
+    C = chain([float(qc.c_susp), v["c_z"], v["c_vr"], v["c_contact"]])
+    A = np.block([[np.zeros((4, 4)), np.eye(4)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam = sorted((l for l in np.linalg.eigvals(A) if l.imag > 0), key=lambda l: l.imag)
+    body, hop = [(l.imag / (2 * np.pi), -l.real) for l in lam[:2]]
+    assert 0.8 < body[0] < 1.5 and 8.0 < hop[0] < 15.0  # the modes they are meant to be
+    dt = float(tr.t[1] - tr.t[0])
+    # the body's motion shows the bounce (the hop in it is 1 % of it: its pole is then only
+    # good to 3e-6), the axle's both
+    for signal, modes in ((tr.z_body, (body,)), (tr.z_axle, (body, hop))):
+        poles = free_decay_poles(np.asarray(signal), dt)
+        for f_ref, s_ref in modes:
+            f, s, _ = min(poles, key=lambda q: abs(q[0] - f_ref))
+            assert f == pytest.approx(f_ref, rel=1e-6) and s == pytest.approx(s_ref, rel=1e-6), (poles, body, hop)
+    assert float(tr.z_body[-1]) == pytest.approx(0.0, abs=2e-4)  # it returns to the static height
+
+
+def test_quarter_car_bump_lifts_the_axle_and_shakes_the_wheel_more(frey):
     qc = quarter_car("frey_ps2", LOAD)
     rig = QuarterCar(20 / 3.6, LOAD, -20 / 3.6 * 0.25)
     tr = jax.jit(make_simulator(rig, RRT10, 0.5, 1000.0))(frey, qc, Bump(height=0.02, length=0.3))
     assert bool(tr.ok)
-    m_r = qc.m_unsprung - frey.m_ring - frey.m_tread
-    assert float(tr.Fz[0]) == pytest.approx((qc.m_body + m_r) * G, rel=1e-9)
-    assert float(tr.Fz_road[0]) == pytest.approx((qc.m_body + qc.m_unsprung) * G, rel=1e-9)
     assert float(jnp.max(tr.z_axle)) > 0.005  # the axle rises over a 20 mm bump
     assert float(jnp.max(jnp.abs(tr.az_axle))) > float(jnp.max(jnp.abs(tr.az_body)))  # the wheel shakes more
 
