@@ -60,39 +60,79 @@ def test_ring_frequencies_match_the_analytic_ring(name):
         assert abs(m["discrete_hz"] / m["analytic_hz"] - 1.0) < 1e-3, m  # in fact much closer
 
 
-def test_n0_and_n1_match_the_rigid_ring():
-    from jaxtyre.models.flexring_params import target_frequencies
-
-    tp = tyre("frey_ps2", REFERENCE_LOADS["frey_ps2"])
-    t = target_frequencies(tp)
-    modes = ring_modes(flexring_tyre("frey_ps2"), n_max=1)
-    assert abs(modes[0]["discrete_hz"] / t["n0_rotation_hz"] - 1) < 1e-3
-    assert abs(modes[1]["discrete_hz"] / t["n1_translation_hz"] - 1) < 1e-3
+@pytest.mark.parametrize("name", TYRE_NAMES)
+def test_n2_and_n3_match_the_ring_formula_by_hand(name):
+    """n = 0 and 1 are calibrated (to the rigid ring's rotation and translation); n = 2 and 3
+    are not: the discrete ring's lowest n = 2, 3 frequencies against the continuous tensioned
+    ring on a radial + tangential foundation, its moduli taken here from the node values
+    (per length: / (R dphi); EA, EI = k l0, l0 the chord; T0 = q R) and its 2 x 2 stiffness
+    per n written out (u = U cos n phi, v = V sin n phi; strain (u + v')/R, curvature change
+    (v' - u'')/R^2, tension and follower pressure (T0 / 2R) int (u'^2 - u^2)):
+        K_uu = R k_r + EA/R + T0/R (n^2 - 1) + EI/R^3 n^4,  K_uv = EA/R n + EI/R^3 n^3,
+        K_vv = R k_t + EA/R n^2 + EI/R^3 n^2,              M = rho A R.
+    docs/results/flexring.md: largest error 0.016 % (frey_ps2), 0.027 % (tno); asserted 0.1 %
+    (the discretisation error of 100 segments at n = 3).
+    """
+    p = flexring_tyre(name)
+    R, dphi = float(p.r_belt), 2 * math.pi / p.n_seg
+    ds, l0 = R * dphi, 2 * R * math.sin(dphi / 2)
+    rho_a, k_r, k_t = float(p.m_node) / ds, float(p.k_r) / ds, float(p.k_t) / ds
+    ea, ei, t0 = float(p.k_ext) * l0, float(p.k_bend) * l0, float(p.q_press) * R
+    modes = {m["n"]: m["discrete_hz"] for m in ring_modes(p, n_max=3)}
+    for n in (2, 3):
+        kuu = R * k_r + ea / R + t0 / R * (n * n - 1) + ei / R**3 * n**4
+        kuv = ea / R * n + ei / R**3 * n**3
+        kvv = R * k_t + ea / R * n * n + ei / R**3 * n * n
+        w2 = np.linalg.eigvalsh(np.array([[kuu, kuv], [kuv, kvv]]) / (rho_a * R))
+        f_hand = math.sqrt(w2[0]) / (2 * math.pi)
+        assert modes[n] == pytest.approx(f_hand, rel=1e-3), (name, n, modes[n], f_hand)
+    assert modes[1] < modes[2] < modes[3]  # the bending stiffness orders them
 
 
 @pytest.mark.parametrize("name", TYRE_NAMES)
 def test_static_stiffness_matches_the_tyre(name):
-    """Calibrated at the reference load; within 3 % over +-10 % of it; progressive beyond
-    (a ring's contact patch grows with the deflection), by at most 15 % at half / 1.5 x the load."""
+    """Calibrated at the reference load (not checked here: that is the calibration target);
+    away from it the ring's own load-deflection: within 3 % of the tyre's K_V over +-10 % of
+    the load (docs/results/flexring.md; measured -2.1 / +2.1 % frey, -1.8 / +1.7 % tno,
+    -1.4 / +1.2 % van), progressive (a ring's contact patch grows with the deflection), by
+    at most 15 % at half / 1.5 x the load (measured -11.9 / +8.9 % frey)."""
     load = REFERENCE_LOADS[name]
     kv = vertical_stiffness(tyre(name, load))
     p = flexring_tyre(name)
-    k = {s: static_facts(p, s * load)["stiffness_N_per_m"] for s in (0.5, 0.9, 1.0, 1.1, 1.5)}
-    assert abs(k[1.0] / kv - 1.0) < 1e-4
+    k = {s: static_facts(p, s * load)["stiffness_N_per_m"] for s in (0.5, 0.9, 1.1, 1.5)}
     assert abs(k[0.9] / kv - 1.0) < 0.03 and abs(k[1.1] / kv - 1.0) < 0.03, k
-    assert k[0.5] < k[0.9] < k[1.0] < k[1.1] < k[1.5]  # progressive
+    assert k[0.9] < kv < k[1.1]  # progressive through the calibration point
+    assert k[0.5] < k[0.9] < k[1.1] < k[1.5]  # progressive
     assert 0.85 < k[0.5] / kv and k[1.5] / kv < 1.15
 
 
 def test_contact_length_against_pressure_area():
-    """Calibrated to the pressure-area rule at 5778 N; at other loads the rule (length
-    proportional to load) and the ring (length ~ sqrt of the deflection) part."""
+    """Calibrated to the pressure-area rule at 5778 N (not checked here); at 4000 and 7000 N
+    the rule, length = load / (p w) (Frey's 29 psi and rolling tread width), and the ring part
+    as docs/results/flexring.md states: 123 vs 109 mm (+13 %) and 172 vs 191 mm (-10 %).
+
+    Guaranteed by the ring's shape: the rule is linear in the load, a flattened ring's patch
+    grows slower (a rigid circle's chord grows like sqrt(deflection)), so the ring's patch is
+    longer than the rule below the calibration load and shorter above it; its growth from 4000
+    to 7000 N lies between the chord's sqrt(d7 / d4) and the rule's 7 / 4; and it is shorter
+    than the chord 2 sqrt(2 r d - d^2) of the unloaded tread circle cut by the road (the belt,
+    nearly inextensible, bulges beside the patch instead of flattening to the chord).
+    """
+    from jaxtyre.tyres import FREY
+
     p = flexring_tyre("frey_ps2")
-    for load, tol in ((5778.0, 1e-3), (4000.0, 0.15), (7000.0, 0.15)):
-        estimate = 2 * float(tyre("frey_ps2", load).a_half)
-        length = static_facts(p, load)["contact_length_m"]
-        assert abs(length / estimate - 1.0) < tol, (load, length, estimate)
-    assert abs(2 * float(tyre("frey_ps2", 5778.0).a_half) - 0.158) < 0.001
+    facts = {load: static_facts(p, load) for load in (4000.0, 7000.0)}
+    dev, chord = {}, {}
+    for load, f in facts.items():
+        rule = load / (FREY.pressure * FREY.rolling_tread_width)
+        assert 2 * float(tyre("frey_ps2", load).a_half) == pytest.approx(rule, rel=1e-12)  # the tyre uses the rule
+        dev[load] = f["contact_length_m"] / rule - 1.0
+        d = f["deflection_m"]
+        chord[load] = 2 * math.sqrt(2 * float(p.r_free) * d - d * d)
+        assert f["contact_length_m"] < chord[load], (load, f, chord[load])
+    assert 0.0 < dev[4000.0] < 0.15 and -0.15 < dev[7000.0] < 0.0, dev  # measured +13.0 %, -10.3 %
+    growth = facts[7000.0]["contact_length_m"] / facts[4000.0]["contact_length_m"]  # measured 1.39
+    assert math.sqrt(facts[7000.0]["deflection_m"] / facts[4000.0]["deflection_m"]) < growth < 7000.0 / 4000.0
 
 
 def test_energy_is_conserved_undamped_frictionless(cleat):
