@@ -453,6 +453,9 @@ def main(argv=None) -> int:
     a = parser.parse_args(argv)
     if a.command is None:
         parser.error(f"a command is required: {', '.join(COMMANDS)}")
+    for k, v in vars(a).items():  # `--lr=--`: argparse hands a single-valued option an empty list
+        if isinstance(v, list) and k != "measured":
+            parser.error(f"argument --{k.replace('_', '-')}: expected one value, got {v!r}")
     try:
         n_cpu = getattr(a, "cpu_devices", None)
         if n_cpu is not None:

@@ -13,6 +13,7 @@ gradient and exact loss from one simulation).
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from typing import Callable, Optional
@@ -87,9 +88,13 @@ def default_cpu_devices() -> Optional[int]:
     return n if n > 1 else None
 
 
-def _positive_int(name, v, lo=1):
-    if not isinstance(v, int) or v < lo:
-        raise ValueError(f"--{name} = {v!r} must be an integer >= {lo}")
+MAX_POPULATION = 1_000_000  # members per generation (memory: every member's trace is kept for one step)
+MAX_COUNT = 1_000_000  # generations, refinement steps, patience
+
+
+def _positive_int(name, v, lo=1, hi=MAX_COUNT):
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ValueError(f"--{name} = {v!r} must be an integer in {lo} .. {hi}")
     return v
 
 
@@ -133,9 +138,14 @@ def run_fit(opts: FitOptions) -> dict:
 
 
 def check_counts(opts: FitOptions) -> None:
-    _positive_int("population", opts.population, 2)
+    """The fit's numeric options, all checked before anything is built or written."""
+    _positive_int("population", opts.population, 2, MAX_POPULATION)
     _positive_int("generations", opts.generations, 0)
     _positive_int("refine-steps", opts.refine_steps, 0)
+    _positive_int("refine-patience", opts.refine_patience, 0)
+    _positive_int("seed", opts.seed, 0, 2**32 - 1)
+    if isinstance(opts.lr, bool) or not isinstance(opts.lr, (int, float)) or not (math.isfinite(opts.lr) and opts.lr > 0):
+        raise ValueError(f"--lr = {opts.lr!r} must be a finite number > 0")
 
 
 def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:

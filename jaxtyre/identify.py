@@ -134,11 +134,16 @@ def load_bounds(path: str) -> dict:
         raise ValueError(f"--bounds {path!r}: no such file") from None
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"--bounds {path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"--bounds {path}: not UTF-8 text ({e.reason} at byte {e.start})") from None
     out = {}
     for n, v in d.items():
         if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
             raise ValueError(f"--bounds {path}: {n} = {v!r} must be [lower, upper]")
-        a, b = float(v[0]), float(v[1])
+        try:
+            a, b = float(v[0]), float(v[1])
+        except OverflowError:
+            raise ValueError(f"--bounds {path}: {n}: an integer beyond the float range; the bounds must be finite") from None
         if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
             raise ValueError(f"--bounds {path}: {n} = [{a:g}, {b:g}] must satisfy 0 < lower < upper")
         out[n] = (a, b)

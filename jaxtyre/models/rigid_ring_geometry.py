@@ -1,0 +1,105 @@
+r"""The enveloping geometry inside the solve: the effective road built from the parameters.
+
+The rigid ring sees the road through the two-cam filter (`jaxtyre.road.envelope`), whose
+shape $a_e, b_e, c_e$ and spacing $l_s$ are tyre parameters. A test built with
+`geometry` bounds rebuilds its effective road inside the solve from the call's
+parameters, so the cams can be fitted and differentiated like any coupling
+(`jt.jacobian(b, ["a_e", "l_s"])`, `fit(free=[..., "l_s"])`).
+
+**Cost: a window.** The cams only change the road where the profile is not flat. At
+build time the window is the non-flat part of the profile widened by the reach of the
+largest cams the bounds allow, $\max a_e + \max l_s / 2$ (plus 4 samples); outside it the
+effective road is the profile itself (height $w = p$, slope 0). Inside the window the
+envelope runs on $2K + 1$ offsets, $K = \lceil \max a_e / \Delta x \rceil$, so the cost per
+member is $O((n_\mathrm{window} + 2K) (2K + 1))$, independent of the lead-in's length.
+The integration may skip the lead-in only until the widest cams reach the window.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from ..road import EffectiveRoad, Profile, envelope
+
+#: The cam parameters that may be traced (fitted, differentiated) with a geometry window.
+GEOMETRY_NAMES = ("a_e", "b_e", "c_e", "l_s")
+
+
+class GeometryWindow(eqx.Module):
+    """Where (grid indices `i0 .. i1` of the profile) and how wide (`K` offsets) the cams are rebuilt."""
+
+    i0: int = eqx.field(static=True)
+    i1: int = eqx.field(static=True)
+    K: int = eqx.field(static=True)
+    bounds: tuple = eqx.field(static=True)  # ((name, lower, upper), ...)
+
+    @property
+    def x_first(self) -> float:
+        """Index of the first sample the widest cams may change (for the quiet lead-in)."""
+        return self.i0
+
+
+def check_bounds(bounds: dict, p) -> tuple:
+    """`bounds` {name: (lower, upper)} for the cam parameters, checked against physics.
+
+    Rules: names among `GEOMETRY_NAMES`; 0 < lower <= value <= upper, finite; the order
+    `c_e` > 1 (a superellipse with $c_e \\le 1$ has corners, not a rounded cam); a cam no
+    longer than the tyre ($a_e \\le 2\\,r_{free}$); the spacing no more than the tyre's
+    diameter.
+    """
+    out = []
+    r = float(p.r_free)
+    for n, (lo, hi) in bounds.items():
+        if n not in GEOMETRY_NAMES:
+            raise ValueError(f"geometry bound {n!r} is not a cam parameter ({', '.join(GEOMETRY_NAMES)})")
+        lo, hi = float(lo), float(hi)
+        v = float(getattr(p, n))
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= v <= hi):
+            raise ValueError(f"geometry bound {n} = [{lo:g}, {hi:g}] must satisfy 0 < lower <= {v:g} <= upper")
+        if n == "c_e" and lo <= 1.0:
+            raise ValueError(f"geometry bound c_e = [{lo:g}, {hi:g}]: the cam order must be > 1")
+        if n == "a_e" and hi > 2.0 * r:
+            raise ValueError(f"geometry bound a_e = [{lo:g}, {hi:g}] m: a cam half length must be <= the tyre's "
+                             f"diameter {2 * r:g} m")
+        if n == "l_s" and hi > 2.0 * r:
+            raise ValueError(f"geometry bound l_s = [{lo:g}, {hi:g}] m: the cam spacing must be <= the tyre's "
+                             f"diameter {2 * r:g} m")
+        out.append((n, lo, hi))
+    return tuple(sorted(out))
+
+
+def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
+    """The window of `profile` the cams can change, for the largest cams `bounds` allow."""
+    b = {n: hi for n, _, hi in bounds}
+    a_max = max(b.get("a_e", float(p.a_e)), float(p.a_e))
+    l_max = max(b.get("l_s", float(p.l_s)), float(p.l_s))
+    dx = profile.dx
+    z = np.asarray(profile.z)
+    n = z.size
+    K = max(1, int(math.ceil(a_max / dx)))
+    busy = np.nonzero(np.diff(z) != 0)[0]
+    if busy.size == 0:  # a flat road: nothing to rebuild (an empty window would not compile; keep 2 samples)
+        return GeometryWindow(0, min(2, n), K, bounds)
+    reach = int(math.ceil((a_max + 0.5 * l_max) / dx)) + 4
+    return GeometryWindow(max(0, int(busy.min()) - reach), min(n, int(busy.max()) + 2 + reach), K, bounds)
+
+
+def effective_road(profile: Profile, win: GeometryWindow, a_e, b_e, c_e, l_s) -> EffectiveRoad:
+    r"""The effective road for (possibly traced) cams: the envelope in the window, the profile outside.
+
+    Outside the window the profile is flat for at least the widest cams' reach, where the
+    envelope is exactly the profile's height with zero slope. Differentiable in the cam
+    parameters (`road.envelope`).
+    """
+    i0, i1 = win.i0, win.i1
+    z = jnp.asarray(profile.z)
+    sub = Profile(profile.x0 + i0 * profile.dx, profile.dx, z[i0:i1], profile.x_ref)
+    e = envelope(sub, a_e, b_e, c_e, l_s, max_half_window=win.K)
+    w = z.at[i0:i1].set(e.w)
+    tb = jnp.zeros_like(z).at[i0:i1].set(e.tan_beta)
+    dw = jnp.zeros_like(z).at[i0:i1].set(e.dwdx)
+    return EffectiveRoad(x0=profile.x0, dx=profile.dx, w=w, tan_beta=tb, dwdx=dw, x_ref=profile.x_ref)
