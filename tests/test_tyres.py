@@ -248,14 +248,46 @@ def test_every_value_passes_check_value(name, load):
 
 
 @pytest.mark.parametrize("name", TYRE_NAMES)
-def test_cams_and_contact_rules(name):
+def test_cams_give_the_seed_basic_curve_over_a_step(name):
+    """Each built-in tyre's tandem cams over a 15 mm step, through `road.envelope`, against
+    the seed's closed form (Eqs. 5-7) evaluated here in NumPy for the tyre's a_e, b_e, c_e,
+    l_s: per cam Z(X) = max(0, h - b_e + b_e (1 - (d/a_e)^c_e)^(1/c_e)) for 0 <= d = X_step - X
+    < a_e, h past the step, 0 before; front and rear cam l_s / 2 ahead of and behind the
+    contact point; w = (Z_f + Z_r) / 2, tan(beta) = (Z_f - Z_r) / l_s.
+
+    The grid spacing divides l_s / 2 and the step's corner is a sample, so the filter is
+    exact there (measured 6e-17 m, 1.4e-15 in tan beta); asserted 1e-10 m and 1e-8.
+    The geometry that follows: w starts rising l_b + l_s / 2 ahead of the step, l_b where the
+    cam contour b_e (1 - sigma(l_b)) = h, and is h once the rear cam is past it, l_s / 2 after.
+    And the tandem stays inside the contact patch (l_s / 2 < a, the module's stated choice).
+    """
+    from jaxtyre import road
+
     p = tyre(name, tyres.REFERENCE_LOADS[name])
-    assert p.a_e == pytest.approx(1.4634 * p.r_free)
-    assert p.b_e == pytest.approx(0.9551 * p.r_free)
-    assert p.c_e == 1.5257
-    assert p.l_s == pytest.approx(0.8328 * p.a_half)
-    assert p.k_contact == pytest.approx(20 * p.k_vr)
-    assert p.c_contact == pytest.approx(2 * 0.5 * math.sqrt(p.k_contact * p.m_tread))
+    a_e, b_e, c_e, l_s = (float(getattr(p, n)) for n in ("a_e", "b_e", "c_e", "l_s"))
+    assert l_s / 2 < float(p.a_half)
+    h = 0.015
+    dx = (l_s / 2) / math.ceil((l_s / 2) / 1e-3)  # about 1 mm; l_s / 2 an exact number of samples
+    prof = road.step(h, x_ref=0.0, dx=dx, margin=0.7)
+    eff = road.envelope(prof, a_e, b_e, c_e, l_s)
+    x = np.asarray(prof.x)
+
+    def cam(X):  # the seed's basic curve of one cam, step at 0
+        d = -X
+        near = (d >= 0) & (d < a_e)
+        sig = np.where(near, (1 - np.clip(d / a_e, 0, 1) ** c_e) ** (1 / c_e), 0.0)
+        return np.where(X > 0, h, np.where(near, np.maximum(0.0, h - b_e + b_e * sig), 0.0))
+
+    inner = np.abs(x) < 0.6  # away from the profile's ends
+    z_f, z_r = cam(x + l_s / 2), cam(x - l_s / 2)
+    w, tan_b = np.asarray(eff.w), np.asarray(eff.tan_beta)
+    assert np.max(np.abs(w - 0.5 * (z_f + z_r))[inner]) < 1e-10
+    assert np.max(np.abs(tan_b - (z_f - z_r) / l_s)[inner]) < 1e-8
+    l_b = a_e * (1 - (1 - h / b_e) ** c_e) ** (1 / c_e)
+    rising = x[inner & (w > 1e-12)]
+    assert -(l_b + l_s / 2) < rising.min() < -(l_b + l_s / 2) + 1.01 * dx  # the first sample past it
+    assert l_s / 2 - 1.01 * dx < x[inner & (w < h - 1e-12)].max() < l_s / 2  # the last one short of it
+    assert np.max(tan_b) > 0 and np.min(tan_b[inner]) >= 0  # a step up only ever tilts it up
 
 
 def test_reference_loads():
