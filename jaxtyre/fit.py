@@ -118,12 +118,34 @@ def test_scenario(base: Scenario, t, own: dict, where: str) -> Scenario:
     return scn
 
 
+def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
+    """`build(scn)`, with the cams rebuilt inside the solve when `free` names any of them.
+
+    Their bounds come from `bounds` or `rigid_ring_geometry.default_bounds`, and the search
+    space takes the same ones (the geometry window is sized for the largest cams they allow).
+    """
+    from .model import get_model
+    from .models.rigid_ring_geometry import GEOMETRY_NAMES
+
+    cams = [n for n in free if n in GEOMETRY_NAMES]
+    if not cams:
+        return build(scn)
+    model = get_model(scn.model)
+    if not hasattr(model, "with_geometry"):
+        raise ValueError(f"free = {cams[0]!r}: model {scn.model} has no enveloping cams")
+    from .models.rigid_ring_geometry import default_bounds as cam_bounds
+    from .scenario import load_tyre
+
+    p, _ = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
+    return model.build(scn, geometry={n: (bounds or {}).get(n) or cam_bounds(n, p) for n in cams})
+
+
 def build_tests(opts: FitOptions):
     tests = []
     for arg in opts.measured:
         path, own = parse_measured_arg(arg)
         data = read_measured(path)
-        b = build(test_scenario(opts.scenario, data["t_s"], own, f"--measured {arg}"))
+        b = build_for_fit(test_scenario(opts.scenario, data["t_s"], own, f"--measured {arg}"), opts.free, opts.bounds)
         tests.append(build_test(path, b, data["t_s"], data["Fx_N"], data["Fz_N"]))
     if not tests:
         raise ValueError("--measured: at least one measured test is needed")
@@ -159,8 +181,10 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
     base = tests[0].built.params
     removed = set(getattr(model, "couplings", None).removed) if hasattr(model, "couplings") else set()
     free = tuple(n for n in opts.free if n not in removed)
-    check = None if hasattr(model, "couplings") else model.check_free  # the rigid ring keeps its own rules
-    space = Space.make(base, free, opts.bounds, check=check)
+    geometry = dict((n, (lo, hi)) for n, lo, hi in getattr(model, "geometry", ()))
+    # the rigid ring keeps its own rules (and messages) unless its cams are free
+    check = None if hasattr(model, "couplings") and not geometry else model.check_free
+    space = Space.make(base, free, {**geometry, **(opts.bounds or {})} or None, check=check)
     # one compiled evaluator for everything exact: it returns each member's forces too
     exact = make_objective(tests, space, base, opts.loss, with_forces=True)
     evaluate = population_evaluator(exact, opts.population)
@@ -306,7 +330,9 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
         if m.load is not None:
             own["load"] = m.load
         scn = test_scenario(b.scenario, m.t, own, f"measurements[{i}] ({m.name})")
-        bm = b if scn == b.scenario else build(scn)
+        cams = tuple(n for n in (free or ()) if n not in dict.fromkeys(b.model.param_names()))
+        same = scn == b.scenario and not cams
+        bm = b if same else build_for_fit(scn, tuple(free) if free is not None else b.model.default_free(), bounds)
         tests.append(build_test(m.name, bm, m.t, m.Fx, m.Fz))
     free = tuple(b.model.default_free() if free is None else free)
     opts = FitOptions(measured=tuple(m.name for m in measurements), scenario=b.scenario, free=free, bounds=bounds,

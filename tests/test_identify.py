@@ -149,7 +149,7 @@ def test_fit_bad_input(measured, tmp_path, capsys, case):
     elif case == "bounds":
         extra = ["--bounds", _write(tmp_path / "b.toml", "k_x = [1e7, 1e6]\n")]
     elif case in ("free", "free_cam"):
-        bad = {"free": "kz", "free_cam": "l_s"}[case]  # unknown; built into the effective road
+        bad = {"free": "kz", "free_cam": "a_half"}[case]  # unknown; used only by the tyre derivation
         args = _fit_args(good, tmp_path / "out")
         args[args.index("--free") + 1] = f"k_x,{bad}"
         assert main(args) == 2
@@ -205,3 +205,19 @@ def test_tests_at_two_loads_keep_their_own_load_dependent_parameters(tmp_path):
     space = Space.make(base, ("k_x", "k_z"))
     f = jax.jit(make_objective(tests, space, base, "both"))
     assert float(f(space.from_params(base))) < 1e-12
+
+
+@pytest.mark.parametrize("bounds, word", [
+    ("c_e = [0.9, 3.0]", "order must be > 1"),
+    ("a_e = [0.1, 5.0]", "unloaded radii"),
+    ("l_s = [-0.1, 0.2]", "0 < lower"),
+    ("l_s = [0.05, 2.0]", "diameter"),
+], ids=["order", "too-long", "negative", "spacing"])
+def test_fit_cam_bounds_outside_their_physical_range(measured, tmp_path, capsys, bounds, word):
+    args = _fit_args(measured["noisy"], tmp_path / "out")
+    args[args.index("--free") + 1] = "k_x,l_s,a_e,c_e"
+    capsys.readouterr()
+    assert main(args + ["--bounds", _write(tmp_path / "b.toml", bounds + "\n")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0] and "Traceback" not in err[0], err
+    assert not (tmp_path / "out").exists()

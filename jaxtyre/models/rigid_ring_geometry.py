@@ -27,6 +27,8 @@ from ..road import EffectiveRoad, Profile, envelope
 
 #: The cam parameters that may be traced (fitted, differentiated) with a geometry window.
 GEOMETRY_NAMES = ("a_e", "b_e", "c_e", "l_s")
+#: Largest cam half length, in unloaded radii (ELLIPS_LENGTH).
+MAX_CAM_LENGTH = 3.0
 
 
 class GeometryWindow(eqx.Module):
@@ -43,13 +45,30 @@ class GeometryWindow(eqx.Module):
         return self.i0
 
 
+def default_bounds(name: str, p) -> tuple[float, float]:
+    """Default search bounds of a cam parameter around the tyre's value `p`:
+    a_e, b_e within a factor 2 (a_e at most `MAX_CAM_LENGTH` radii), c_e in 1.1 .. 4,
+    l_s within a factor 3 (at most the tyre's diameter)."""
+    v, r = float(getattr(p, name)), float(p.r_free)
+    if name == "a_e":
+        return 0.5 * v, min(2.0 * v, MAX_CAM_LENGTH * r)
+    if name == "b_e":
+        return 0.5 * v, 2.0 * v
+    if name == "c_e":
+        return min(1.1, v), max(4.0, v)
+    if name == "l_s":
+        return v / 3.0, min(3.0 * v, 2.0 * r)
+    raise ValueError(f"{name!r} is not a cam parameter ({', '.join(GEOMETRY_NAMES)})")
+
+
 def check_bounds(bounds: dict, p) -> tuple:
     """`bounds` {name: (lower, upper)} for the cam parameters, checked against physics.
 
     Rules: names among `GEOMETRY_NAMES`; 0 < lower <= value <= upper, finite; the order
-    `c_e` > 1 (a superellipse with $c_e \\le 1$ has corners, not a rounded cam); a cam no
-    longer than the tyre ($a_e \\le 2\\,r_{free}$); the spacing no more than the tyre's
-    diameter.
+    `c_e` > 1 (a superellipse with $c_e \\le 1$ has corners, not a rounded cam); a cam half
+    length of at most `MAX_CAM_LENGTH` unloaded radii (MF-Swift's ELLIPS_LENGTH, 1.46 for the
+    TNO tyre: the cam is a filter shape, longer than the tyre, but not without bound); the
+    spacing no more than the tyre's diameter.
     """
     out = []
     r = float(p.r_free)
@@ -62,9 +81,10 @@ def check_bounds(bounds: dict, p) -> tuple:
             raise ValueError(f"geometry bound {n} = [{lo:g}, {hi:g}] must satisfy 0 < lower <= {v:g} <= upper")
         if n == "c_e" and lo <= 1.0:
             raise ValueError(f"geometry bound c_e = [{lo:g}, {hi:g}]: the cam order must be > 1")
-        if n == "a_e" and hi > 2.0 * r:
-            raise ValueError(f"geometry bound a_e = [{lo:g}, {hi:g}] m: a cam half length must be <= the tyre's "
-                             f"diameter {2 * r:g} m")
+        if n == "a_e" and hi > MAX_CAM_LENGTH * r:
+            raise ValueError(f"geometry bound a_e = [{lo:g}, {hi:g}] m: a cam half length must be <= "
+                             f"{MAX_CAM_LENGTH:g} unloaded radii ({MAX_CAM_LENGTH * r:g} m; MF-Swift's ELLIPS_LENGTH "
+                             f"is 1.46)")
         if n == "l_s" and hi > 2.0 * r:
             raise ValueError(f"geometry bound l_s = [{lo:g}, {hi:g}] m: the cam spacing must be <= the tyre's "
                              f"diameter {2 * r:g} m")

@@ -27,6 +27,7 @@ from ..model import AbstractTyreModel, Built
 from ..params import CAM_NAMES, PARAM_NAMES
 from ..simulate import Solver, Trace, make_simulator
 from .rigid_ring import Couplings
+from .rigid_ring_geometry import check_bounds, effective_road, make_window
 
 #: Parameters a fit may not move: the cams and the contact half length shape the effective
 #: road, which is built once per test (see `identify.BUILD_TIME_NAMES`); `mu` is fitted
@@ -40,6 +41,7 @@ class RigidRingSolver:
 
     run: object
     run_fwd: object
+    window: object = None  # rigid_ring_geometry.GeometryWindow when the cams are rebuilt in the solve
 
 
 class RigidRingModel(AbstractTyreModel):
@@ -47,10 +49,12 @@ class RigidRingModel(AbstractTyreModel):
 
     name: str = eqx.field(static=True)
     couplings: Couplings = eqx.field(static=True)
+    geometry: tuple = eqx.field(static=True)  # ((name, lower, upper), ...): cams rebuilt in the solve
 
-    def __init__(self, couplings: Couplings):
+    def __init__(self, couplings: Couplings, geometry: tuple = ()):
         self.name = couplings.name
         self.couplings = couplings
+        self.geometry = tuple(geometry)
 
     def default_params(self, scn):
         from ..scenario import load_tyre
@@ -84,13 +88,22 @@ class RigidRingModel(AbstractTyreModel):
 
     def solve(self, b: Built, params, rig, mode: str) -> Trace:
         run = b.solver.run_fwd if mode == "forward" else b.solver.run
+        road = b.road
+        if b.solver.window is not None:  # the cams from the call's parameters (rigid_ring_geometry)
+            road = effective_road(b.profile, b.solver.window, params.a_e, params.b_e, params.c_e, params.l_s)
         if rig is b.rig:  # the rig as built: its values are the compiled function's constants
-            return run(params, b.extra, b.road)
-        return run(params, b.extra, b.road, rig)
+            return run(params, b.extra, road)
+        return run(params, b.extra, road, rig)
 
-    def build(self, scn) -> Built:
+    def with_geometry(self, bounds: dict, p) -> "RigidRingModel":
+        """This model with the cams `bounds` {name: (lower, upper)} rebuilt inside the solve."""
+        return RigidRingModel(self.couplings, check_bounds(bounds, p))
+
+    def build(self, scn, geometry: dict | None = None) -> Built:
+        """Build the test; `geometry` {cam name: (lower, upper)} makes those cams fittable
+        (the effective road is then rebuilt in every solve, in a window: `rigid_ring_geometry`)."""
         from ..rigs import make_rig
-        from ..scenario import build_road, check_common, quiet_until, speed_range
+        from ..scenario import QUIET_MARGIN, build_road, check_common, quiet_until, speed_range
 
         if scn.model != self.name:
             scn = dataclasses.replace(scn, model=self.name)
@@ -106,12 +119,21 @@ class RigidRingModel(AbstractTyreModel):
         rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start)
         solver = Solver(dt=dt)
         t_start = quiet_until(eff, x_start, scn.speed, scn.duration)
+        model, window = self, None
+        if geometry or self.geometry:
+            model = self.with_geometry(dict(geometry) if geometry else {n: (lo, hi) for n, lo, hi in self.geometry}, p)
+            window = make_window(profile, p, model.geometry)
+            if scn.speed > 0:  # quiet only until the widest cams reach the window
+                x_w = float(profile.x0) + window.i0 * float(profile.dx)
+                t_start = min(t_start, max(0.0, (x_w - x_start) / scn.speed - QUIET_MARGIN))
+            else:
+                t_start = 0.0
         cfg = self.couplings
         run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, t_start=t_start))
         run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver,
                                          adjoint=diffrax.ForwardMode(), t_start=t_start))
         info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs), ("solver", "diffrax Tsit5, fixed step"))
-        return Built(self, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd), info)
+        return Built(model, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd, window), info)
 
     def summary(self, b: Built) -> dict:
         return {"removed_parameters": list(self.couplings.removed), "params": b.params.to_dict(),
@@ -126,7 +148,8 @@ class RigidRingModel(AbstractTyreModel):
 
     def param_names(self) -> tuple[str, ...]:
         removed = set(self.couplings.removed)
-        return tuple(n for n in PARAM_NAMES if n not in NOT_FITTABLE and n not in removed)
+        geometry = {n for n, _, _ in self.geometry}
+        return tuple(n for n in PARAM_NAMES if (n not in NOT_FITTABLE or n in geometry) and n not in removed)
 
     def default_free(self) -> tuple[str, ...]:
         from ..params import COUPLING_NAMES
