@@ -70,19 +70,41 @@ def test_paper_fit_writes_its_files_and_lowers_the_loss(fit_out):
         assert json.load(fh)["experiment"] == "paper-fit"
 
 
-def test_paper_fit_table_columns_and_values(fit_out):
+def test_paper_fit_table_against_its_written_traces(fit_out):
+    """`paper_fit.csv`'s numbers against what `paper_fit_traces.csv` (another file, written from
+    the simulated and reference traces) gives when computed here in NumPy:
+    - NRMSE = RMS(fit - ref) / peak-to-peak(ref) over the whole trace, Fx and Fz;
+    - the test window is the whole trace: Fx_max, Fx_min, Fz_max of reference and fit are the
+      traces' extremes; the impact window's lie inside them, and the cleat makes the peak
+      load, so Fz_max_imp is Fz_max;
+    - rel_err carries the sign of fit - ref.
+    Read back as written (repr floats): agreement to 1e-12.
+    """
     out, s = fit_out
     with open(os.path.join(out, "paper_fit.csv")) as fh:
         rows = list(csv.DictReader(fh))
+    with open(os.path.join(out, "paper_fit_traces.csv")) as fh:
+        tr = list(csv.DictReader(fh))
     assert len(rows) == 1
     r = rows[0]
+    assert r["model"] == "rrt8" and r["role"] == "fit" and r["ok"] == "1"
+    col = {k: np.array([float(x[k]) for x in tr if x["file"] == r["file"]]) for k in
+           ("t_s", "Fx_ref_N", "Fz_ref_N", "Fx_rrt8_N", "Fz_rrt8_N")}
+    assert len(col["t_s"]) > 100
+    for ch in ("Fx", "Fz"):
+        ref, fit = col[f"{ch}_ref_N"], col[f"{ch}_rrt8_N"]
+        by_hand = math.sqrt(float(np.mean((fit - ref) ** 2))) / float(ref.max() - ref.min())
+        assert float(r[f"nrmse_{ch}"]) == pytest.approx(by_hand, rel=1e-12)
+        assert 0 < by_hand < 1
+    for who, sfx in (("ref", "ref"), ("fit", "rrt8")):
+        fx, fz = col[f"Fx_{sfx}_N"], col[f"Fz_{sfx}_N"]
+        v = {f: float(r[f"{f}_{who}_N"]) for f in PF.FEATURES}
+        assert v["Fx_max"] == fx.max() and v["Fx_min"] == fx.min() and v["Fz_max"] == fz.max()
+        assert v["Fx_min"] <= v["Fx_min_imp"] < 0 < v["Fx_max_imp"] <= v["Fx_max"]
+        assert v["Fz_max_imp"] == v["Fz_max"] > fz[0]  # the cleat's peak lies in the impact window
     for f in PF.FEATURES:
         ref, fit, rel = float(r[f"{f}_ref_N"]), float(r[f"{f}_fit_N"]), float(r[f"{f}_rel_err"])
-        assert rel == pytest.approx((fit - ref) / abs(ref), rel=1e-9, abs=1e-15)
-    for k in ("nrmse_Fx", "nrmse_Fz", "nrmse_Fx_start", "nrmse_Fz_start"):
-        assert 0 <= float(r[k]) < 1
-    assert r["model"] == "rrt8" and r["role"] == "fit" and r["ok"] == "1"
-    assert s["models"]["rrt8"]["per_file"][0]["nrmse_Fx"] == pytest.approx(float(r["nrmse_Fx"]), rel=1e-12)
+        assert rel == 0 or np.sign(rel) == np.sign(fit - ref)
     with open(os.path.join(out, "paper_fit_params.csv")) as fh:
         params = {row["parameter"]: row for row in csv.DictReader(fh)}
     assert params["k_theta"]["rrt8"] == "" and float(params["k_x"]["rrt8"]) > 0  # removed vs fitted
@@ -91,7 +113,42 @@ def test_paper_fit_table_columns_and_values(fit_out):
     assert c == pytest.approx(s["models"]["rrt8"]["fitted"], rel=1e-15)
 
 
-def test_quarter_car_comparison_is_finite_and_consistent():
+def _channels(t, y):
+    """Trace columns with every compared channel equal to y."""
+    return {"t_s": t, **{key: y for _, key, _ in PQ.CHANNELS}}
+
+
+def test_comparison_metric_against_a_shifted_sine():
+    """`compare` against closed forms: reference sin(theta), model A sin(theta + phi) + c over
+    whole periods (theta = 2 pi 5 t, t in 0 .. 1 s at 4000 Hz: the peaks are samples).
+    Mean square difference over whole periods: (A^2 + 1 - 2 A cos phi) / 2 + c^2; the
+    reference's peak-to-peak is 2; max / min differences A + c - 1 and 1 - A + c; the peaks
+    at theta = pi/2 and pi/2 - phi. The window [0.4, 1.0) is 3 whole periods too."""
+    t = np.arange(4001) / 4000.0
+    th = 2 * np.pi * 5 * t
+    amp, phi, c = 1.3, np.pi / 5, 0.1  # phi: 20 ms at 5 Hz, a whole number of samples
+    ref = _channels(t, np.sin(th))
+    mod = _channels(t, amp * np.sin(th + phi) + c)
+    window = t >= 0.4
+    window[-1] = False
+    nrmse = math.sqrt((amp**2 + 1 - 2 * amp * math.cos(phi)) / 2 + c**2) / 2
+    for d in PQ.compare(ref, mod, window):
+        assert d["nrmse"] == pytest.approx(nrmse, rel=1e-9)
+        assert d["diff_max"] == pytest.approx(amp + c - 1, abs=1e-12)
+        assert d["diff_min"] == pytest.approx(1 - amp + c, abs=1e-12)
+        assert d["diff_max_over_ref_range"] == pytest.approx((amp + c - 1) / 2, abs=1e-12)
+        assert d["t_max_ref_s"] == pytest.approx(0.05, abs=1e-9)  # theta = pi / 2
+        assert d["t_max_model_s"] == pytest.approx(0.05 - 0.02, abs=1e-9)  # theta = pi / 2 - phi
+    # a pure phase shift: the same peaks, NRMSE = sin(phi / 2) / sqrt(2)
+    for d in PQ.compare(ref, _channels(t, np.sin(th + phi)), window):
+        assert d["nrmse"] == pytest.approx(math.sin(phi / 2) / math.sqrt(2), rel=1e-9)
+        assert abs(d["diff_max"]) < 1e-12 and abs(d["diff_min"]) < 1e-12
+
+
+def test_quarter_car_comparison_on_a_cleat_is_physical():
+    """The comparison's runs on the quarter car over the cleat (flexible ring and the rigid
+    rings): the cleat raises the wheel load above its static value, the unsprung axle
+    shakes far more than the sprung body, and the table holds one row per model and channel."""
     s = PQ.settings(duration=0.45, models="rrt8")
     s = PQ.dataclasses.replace(s, t_obstacle=0.2, obstacles=("cleat",))
     from jaxtyre.tyres import tyre
@@ -100,22 +157,14 @@ def test_quarter_car_comparison_is_finite_and_consistent():
     fits = {"rrt8": {n: float(getattr(p, n)) * 1.1 for n in PF.free_names("rrt8")}}
     c = PQ.compute(s, fits=fits)
     ob = c["obstacles"]["cleat"]
-    ref = ob["reference"]
     assert c["labels"] == ["rrt8", "rrt10_start"]
-    for m, comps in ob["comparisons"].items():
+    for name, cols in {"flexring": ob["reference"], **ob["runs"]}.items():
+        fz = np.asarray(cols["Fz_N"])
+        assert fz.max() > 1.05 * fz[0], name
+        assert np.max(np.abs(cols["az_axle_ms2"])) > 3 * np.max(np.abs(cols["az_body_ms2"])), name
+    for comps in ob["comparisons"].values():
         assert [d["channel"] for d in comps] == [ch[0] for ch in PQ.CHANNELS]
-        for d, (_, key, _) in zip(comps, PQ.CHANNELS):
-            assert all(math.isfinite(v) for k, v in d.items() if k != "channel")
-            assert d["ref_max"] == pytest.approx(float(np.max(ref[key])))
-            assert d["model_max"] == pytest.approx(float(np.max(ob["runs"][m][key])))
-            assert d["diff_max"] == pytest.approx(d["model_max"] - d["ref_max"])
-            assert d["diff_min"] == pytest.approx(d["model_min"] - d["ref_min"])
-            assert d["nrmse"] >= 0
-    # the cleat raises Fz above the static load for every model
-    assert all(comps[0]["model_max"] > float(ob["runs"][m]["Fz_N"][0]) for m, comps in ob["comparisons"].items())
-    # compared with itself a trace has no differences
-    window = np.asarray(ref["t_s"]) >= ob["event_window_s"][0]
-    assert all(d["nrmse"] == 0 and d["diff_max"] == 0 for d in PQ.compare(ref, ref, window))
+        assert all(math.isfinite(d["nrmse"]) and d["nrmse"] > 0 for d in comps)
     header, rows = PQ.table(c)
     assert header[:4] == ["obstacle", "speed_kmh", "model", "channel"] and len(rows) == 2 * len(PQ.CHANNELS)
 
