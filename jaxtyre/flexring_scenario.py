@@ -21,8 +21,8 @@ from .flexring_sim import RigSpec, make_flex_simulator, rolling_start, stable_st
 from .models.flexring import ContactRoad
 from .models.flexring_static import contact_length, longest_step, static_solve
 from .models.flexring_tyres import flexring_tyre
-from .scenario import (MAX_STEPS, Scenario, _positive, build_road, check_common, load_tyre, trace_columns,
-                       trace_features)
+from .scenario import (MAX_STEPS, Scenario, _positive, build_road, check_common, check_samples, load_tyre,
+                       trace_columns, trace_features)
 from .simulate import sample_times
 from .tyres import TYRE_NAMES
 
@@ -48,10 +48,7 @@ def build_flex(scn: Scenario):
         raise ValueError("params_file: only the rigid ring models take a parameter file; model flexring is built from the tyre's data")
     tp, qc = load_tyre(scn.tyre, scn.load, None, rig=scn.rig)
     p = flexring_tyre(scn.tyre, scn.segments, scn.blocks)
-    n_samples = int(round(scn.duration * scn.sample_rate)) + 1
-    if n_samples < 2:
-        raise ValueError(f"sample_rate = {scn.sample_rate:g} Hz over duration {scn.duration:g} s gives "
-                         f"{n_samples} output sample; it must give at least 2")
+    check_samples(scn)
     profile, _, x_start, z_start = build_road(scn, tp)
     pitch = 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
     road = contact_road(profile, pitch)

@@ -25,12 +25,23 @@ TEST_OPTIONS = {
 }
 
 
+def _cell(text: str, limit: int = 40) -> str:
+    """`repr` of a CSV cell for a message, shortened when long."""
+    return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
+
+
 def read_measured(path: str) -> dict[str, np.ndarray]:
     """Columns of a measured CSV as float arrays (raises ValueError with one line)."""
     if not os.path.isfile(path):
         raise ValueError(f"--measured {path!r}: no such file")
-    with open(path, newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        try:
+            rows = [r for r in reader if r and not r[0].lstrip().startswith("#")]
+        except csv.Error as e:  # a cell longer than csv.field_size_limit(), ...
+            raise ValueError(f"--measured {path}: line {reader.line_num}: not readable as CSV ({e})") from None
+        except UnicodeDecodeError as e:
+            raise ValueError(f"--measured {path}: not UTF-8 text ({e.reason} at byte {e.start})") from None
     if not rows:
         raise ValueError(f"--measured {path}: the file is empty")
     header = [h.strip() for h in rows[0]]
@@ -41,12 +52,13 @@ def read_measured(path: str) -> dict[str, np.ndarray]:
     idx = {c: header.index(c) for c in REQUIRED}
     for line_no, r in enumerate(rows[1:], start=2):
         for c in REQUIRED:
+            cell = r[idx[c]] if idx[c] < len(r) else ""
             try:
-                v = float(r[idx[c]])
-            except (ValueError, IndexError):
-                raise ValueError(f"--measured {path}: line {line_no}: {c} = {r[idx[c]] if idx[c] < len(r) else ''!r} is not a number") from None
+                v = float(cell)
+            except ValueError:
+                raise ValueError(f"--measured {path}: line {line_no}: {c} = {_cell(cell)} is not a number") from None
             if not math.isfinite(v):
-                raise ValueError(f"--measured {path}: line {line_no}: {c} = {v} must be finite")
+                raise ValueError(f"--measured {path}: line {line_no}: {c} = {_cell(cell.strip())} must be finite")
             cols[c].append(v)
     out = {c: np.asarray(v) for c, v in cols.items()}
     t = out["t_s"]
@@ -54,7 +66,8 @@ def read_measured(path: str) -> dict[str, np.ndarray]:
         raise ValueError(f"--measured {path}: {t.size} samples; at least 10 are needed")
     if t[0] < 0:
         raise ValueError(f"--measured {path}: t_s starts at {t[0]:g} s; it must start at t >= 0")
-    bad = np.nonzero(np.diff(t) <= 0)[0]
+    with np.errstate(over="ignore"):  # t from 0 to -1e308 to 1e308: an infinite step is still > 0
+        bad = np.nonzero(np.diff(t) <= 0)[0]
     if bad.size:
         i = int(bad[0]) + 1
         raise ValueError(f"--measured {path}: t_s = {t[i]:g} at line {i + 2} is not after {t[i - 1]:g}; time must increase strictly")
@@ -113,7 +126,9 @@ class Measurement:
             raise ValueError(f"Measurement: t, Fx, Fz must have one length (got {n}, {cols['Fx'].size}, {cols['Fz'].size})")
         if n < 10:
             raise ValueError(f"Measurement.t has {n} samples; at least 10 are needed")
-        if cols["t"][0] < 0 or np.any(np.diff(cols["t"]) <= 0):
+        with np.errstate(over="ignore"):
+            increasing = bool(np.all(np.diff(cols["t"]) > 0))
+        if cols["t"][0] < 0 or not increasing:
             raise ValueError("Measurement.t must start at t >= 0 and increase strictly")
         for k, v in (("speed_kmh", self.speed_kmh), ("load", self.load)):
             if v is not None and not (math.isfinite(v) and v > 0):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import tempfile
 import tomllib
 
@@ -29,6 +30,7 @@ from .params import (
     QUARTER_CAR_NAMES,
     QuarterCarParams,
     TyreParams,
+    _short,
     check_value,
 )
 
@@ -47,7 +49,7 @@ def _checked(name: str, value) -> float:
     as numbers); numpy / JAX scalars are accepted.
     """
     if isinstance(value, (bool, str, bytes)):
-        raise ValueError(f"{name} = {value!r} is not a number")
+        raise ValueError(f"{name} = {_short(value)} is not a number")
     try:
         return check_value(name, value)
     except ValueError as e:
@@ -70,6 +72,9 @@ def load_params_file(path) -> dict[str, float]:
         raise ValueError(f"{where}: not UTF-8 text ({_one_line(e)})") from None
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{where}: TOML syntax error: {_one_line(e)}") from None
+    except ValueError:  # tomllib's int() of an integer of more digits than Python converts
+        raise ValueError(f"{where}: not readable as TOML: an integer has more than "
+                         f"{sys.get_int_max_str_digits()} digits (every parameter must be a finite float)") from None
 
     out: dict[str, float] = {}
 
@@ -109,7 +114,7 @@ def apply_overrides(
         elif name in QUARTER_CAR_NAMES:
             if qc is None:
                 raise ValueError(
-                    f"{name} = {value!r} is a quarter-car parameter, but there is no quarter car to apply it to"
+                    f"{name} = {_short(value)} is a quarter-car parameter, but there is no quarter car to apply it to"
                 )
             qc_changes[name] = _checked(name, value)
         else:

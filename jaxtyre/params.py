@@ -121,14 +121,26 @@ class QuarterCarParams(eqx.Module):
         return QuarterCarParams(**d)
 
 
+def _short(value, limit: int = 40) -> str:
+    """`repr(value)` for a message, shortened when long (a huge integer: its digit count)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        digits = int(value.bit_length() * 0.30103) + 1  # str() of > 4300 digits would raise
+        return f"{'-' if value < 0 else ''}<an integer of about {digits} digits>"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}..."
+
+
 def check_value(name: str, value) -> float:
     """Validate one parameter value; raise ValueError naming the value and the rule."""
     try:
         v = float(value)
+    except OverflowError:  # an integer beyond float range
+        raise ValueError(f"parameter {name} = {_short(value)} must be finite (an integer beyond the "
+                         f"float range, about 1.8e308)") from None
     except (TypeError, ValueError):
-        raise ValueError(f"parameter {name} = {value!r} is not a number") from None
+        raise ValueError(f"parameter {name} = {_short(value)} is not a number") from None
     if not math.isfinite(v):
-        raise ValueError(f"parameter {name} = {value!r} must be finite")
+        raise ValueError(f"parameter {name} = {_short(value)} must be finite")
     if name in MAY_BE_ZERO:
         if v < 0:
             raise ValueError(f"parameter {name} = {v:g} must be >= 0")

@@ -18,6 +18,12 @@ from .io.results import atomic_path
 DPI = 110  # dots per inch of the PNG files
 
 
+def _legend(ax, **kw) -> None:
+    """`ax.legend(**kw)` where `ax` has labelled artists (matplotlib warns about an empty legend)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
 def save(fig: Figure, path: str) -> None:
     """Write `fig` as PNG to `path`: a unique temporary `.png` in the same folder, then a rename."""
     with atomic_path(path, suffix=".png") as tmp:
@@ -35,7 +41,7 @@ def trace_figure(cols: dict, title: str, road_xz=None) -> Figure:
     if "Fz_road_N" in cols:
         ax[0].plot(t, cols["Fz_road_N"], lw=0.8, alpha=0.7, label="Fz (road on tread)")
     ax[0].set_ylabel("Fz [N]")
-    ax[0].legend(loc="upper right", fontsize=8)
+    _legend(ax[0], loc="upper right", fontsize=8)
     ax[1].plot(t, cols["Fx_N"], color="C3")
     ax[1].axhline(0, color="k", lw=0.5)
     ax[1].set_ylabel("Fx [N] (+ forward)")
@@ -43,7 +49,7 @@ def trace_figure(cols: dict, title: str, road_xz=None) -> Figure:
         ax[2].plot(t, cols["az_axle_ms2"], label="axle")
         ax[2].plot(t, cols["az_body_ms2"], label="body")
         ax[2].set_ylabel("vertical accel. [m/s²]")
-        ax[2].legend(loc="upper right", fontsize=8)
+        _legend(ax[2], loc="upper right", fontsize=8)
     ax[-1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -58,7 +64,7 @@ def profile_figure(x, z, w, title: str) -> Figure:
     ax.plot(np.asarray(x), 1e3 * np.asarray(w), label="effective height (two cams)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [mm]")
-    ax.legend()
+    _legend(ax)
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     return fig
@@ -88,7 +94,7 @@ def sensitivity_figure(names, features, perturb, linear, title: str) -> Figure:
     axes[0].set_yticks(y)
     axes[0].set_yticklabels(names)
     axes[0].set_ylabel("parameter (rank 1 on top)")
-    axes[1].legend(loc="lower right", fontsize=8)
+    _legend(axes[1], loc="lower right", fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
@@ -110,7 +116,7 @@ def model_comparison_figure(t, traces: dict, title: str, window=None) -> Figure:
     ax[1].set_ylabel("Fx [N] (+ forward)")
     ax[1].axhline(0, color="k", lw=0.5)
     ax[1].set_xlabel("t [s]")
-    ax[0].legend(loc="upper right", fontsize=8)
+    _legend(ax[0], loc="upper right", fontsize=8)
     if window is not None:
         ax[1].set_xlim(*window)
     fig.suptitle(title, fontsize=10)
@@ -131,7 +137,7 @@ def fit_figure(tests: list, history: list, refine_history: list) -> Figure:
             a.plot(tr["t_s"], tr[f"{ch}_fit"], lw=1.2, color="C3" if ch == "Fx" else "C0", label="fitted")
             a.set_ylabel(f"{ch} [N]")
             a.set_title(f"{os.path.basename(t['file'])}: NRMSE {100 * t['nrmse_' + ch]:.2f} %", fontsize=9)
-            a.legend(fontsize=7, loc="upper right")
+            _legend(a, fontsize=7, loc="upper right")
         ax[i, 0].set_xlabel("t [s]")
         ax[i, 1].set_xlabel("t [s]")
     h = np.asarray(history, dtype=float).reshape(-1, 5)
@@ -141,7 +147,7 @@ def fit_figure(tests: list, history: list, refine_history: list) -> Figure:
         a.semilogy(h[:, 0], np.minimum(h[:, 2], 1e3), label="mean (finite members)", alpha=0.6)
     a.set_xlabel("generation")
     a.set_ylabel("loss")
-    a.legend(fontsize=7)
+    _legend(a, fontsize=7)
     a = ax[n, 1]
     r = np.asarray(refine_history, dtype=float).reshape(-1, 2)
     if r.size:
@@ -179,7 +185,7 @@ def rumble_figure(depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -
                 a.set_ylabel(label)
         ax[0, j].set_title(f"{d:g} mm grooves", fontsize=9)
         ax[1, j].set_xlabel("speed [km/h]")
-    ax[0, 0].legend(fontsize=7, loc="upper left")
+    _legend(ax[0, 0], fontsize=7, loc="upper left")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
@@ -235,7 +241,7 @@ def belt_figure(p, profile, q_static, q_impact, t_impact: float, title: str) -> 
             level = float(np.interp(qi[RIM_X], x_road, z_road)) - qi[RIM_Z]  # flat road under the rim
             ax.set_xlim(-0.13, 0.13)
             ax.set_ylim(level - 0.004, level + 0.03)
-            ax.legend(fontsize=8, loc="upper center", ncol=3)
+            _legend(ax, fontsize=8, loc="upper center", ncol=3)
             ax.set_title("contact region, vertical scale x4; dots: tread block tips", fontsize=9)
         else:
             ax.set_aspect("equal")
@@ -271,7 +277,7 @@ def overlay_grid_figure(rows: list, title: str = "") -> Figure:
                 a.set_xlim(*r["window"])
             a.set_title(r["titles"][j] if "titles" in r else r["title"], fontsize=7)
             if i == 0 and j == 0:
-                a.legend(fontsize=7, loc="best")
+                _legend(a, fontsize=7, loc="best")
         for j in range(len(r["channels"]), m):
             ax[i, j].set_visible(False)
     for j in range(m):

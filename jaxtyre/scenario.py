@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import os
 import time
 from typing import Optional
@@ -117,7 +118,23 @@ def fastest_rate(p: TyreParams, cfg: Couplings, load: float) -> float:
     a = np.asarray(_state_matrix(p, cfg, float(load)))
     if not np.all(np.isfinite(a)):
         return math.inf
-    return max(float(np.max(np.abs(np.linalg.eigvals(a)))), 1.0 / TAU_SLIDE)
+    with np.errstate(all="ignore"):  # absurd parameters: an overflow is an infinite rate, not a warning
+        try:
+            rate = float(np.max(np.abs(np.linalg.eigvals(a))))
+        except np.linalg.LinAlgError:
+            return math.inf
+    return max(rate, 1.0 / TAU_SLIDE) if math.isfinite(rate) else math.inf
+
+
+def check_samples(scn: "Scenario") -> int:
+    """The number of output samples (as `simulate.sample_times`), checked: 2 .. `MAX_SAMPLES`."""
+    n = scn.duration * scn.sample_rate  # a float: inf for absurd rates, never an OverflowError
+    count = int(round(n)) + 1 if n < 1e18 else None
+    if count is None or not 2 <= count <= MAX_SAMPLES:
+        got = f"{count}" if count is not None else f"about {n:.3g}" if math.isfinite(n) else "more than 1e308"
+        raise ValueError(f"sample_rate = {scn.sample_rate:g} Hz over duration {scn.duration:g} s gives "
+                         f"{got} output samples; it must give 2 .. {MAX_SAMPLES}")
+    return count
 
 
 def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
@@ -125,10 +142,7 @@ def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
     explicit = scn.dt is not None
     dt = _positive("dt", scn.dt) if explicit else Solver().dt
     what = f"dt = {dt:g} s" + ("" if explicit else " (the default)")
-    n_samples = int(round(scn.duration * scn.sample_rate)) + 1  # as simulate.sample_times
-    if not 2 <= n_samples <= MAX_SAMPLES:
-        raise ValueError(f"sample_rate = {scn.sample_rate:g} Hz over duration {scn.duration:g} s gives "
-                         f"{n_samples} output samples; it must give 2 .. {MAX_SAMPLES}")
+    check_samples(scn)
     if dt > (1.0 + 1e-9) / scn.sample_rate:
         raise ValueError(f"{what} must be <= 1 / --sample-rate = {1.0 / scn.sample_rate:g} s "
                          f"(at least one step per output sample)")
@@ -136,15 +150,25 @@ def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
         raise ValueError(f"{what} over --duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
                          f"at most {MAX_STEPS} are allowed")
     rate = fastest_rate(p, cfg, scn.load)
+    at_load = f"load = {scn.load:g} N: the tyre's fastest mode at this load"
+    if not math.isfinite(rate):
+        raise ValueError(f"{at_load} is not finite (the linearised tyre has infinite or NaN entries): no step "
+                         f"can integrate it (a very light load or extreme parameters)")
     if not explicit and rate * dt > STABLE_LAMBDA_DT:
         # the default step is too long for this tyre (a light load shrinks the tread mass):
         # take the longest step with a 20 % margin that divides the output interval
-        per_sample = math.ceil((1.0 / scn.sample_rate) / (0.8 * STABLE_LAMBDA_DT / rate))
+        longest = 0.8 * STABLE_LAMBDA_DT / rate
+        if not scn.duration / longest <= MAX_STEPS:  # also catches an overflow to inf
+            raise ValueError(f"{at_load} (|lambda| = {rate:.4g} 1/s) needs a step of {longest:.3g} s: "
+                             f"{scn.duration / longest:.3g} steps over --duration {scn.duration:g} s, more than "
+                             f"{MAX_STEPS} (a light load or stiff parameters make the tyre fast)")
+        per_sample = math.ceil((1.0 / scn.sample_rate) / longest)
         dt = (1.0 / scn.sample_rate) / per_sample
         what = f"the automatic step {dt:g} s"
         if scn.duration / dt > MAX_STEPS:
-            raise ValueError(f"the tyre's fastest mode (|lambda| = {rate:.4g} 1/s) needs a step of {dt:.3g} s: "
-                             f"{scn.duration / dt:.3g} steps over --duration {scn.duration:g} s, more than {MAX_STEPS}")
+            raise ValueError(f"{at_load} (|lambda| = {rate:.4g} 1/s) needs a step of {dt:.3g} s: "
+                             f"{scn.duration / dt:.3g} steps over --duration {scn.duration:g} s, more than "
+                             f"{MAX_STEPS} (a light load or stiff parameters make the tyre fast)")
     if not rate * dt <= STABLE_LAMBDA_DT:
         raise ValueError(
             f"{what} is more than the model can survive: the fastest mode of the linearised tyre has "
@@ -265,6 +289,10 @@ def check_common(scn: Scenario) -> None:
     _positive("load", scn.load)
     _positive("duration", scn.duration)
     _positive("sample_rate", scn.sample_rate)
+    t_obs = scn.t_obstacle
+    if t_obs is not None and (isinstance(t_obs, bool) or not isinstance(t_obs, numbers.Real)
+                              or not math.isfinite(t_obs)):
+        raise ValueError(f"t_obstacle = {t_obs!r} must be a finite number of seconds within 0 .. duration")
     if scn.max_speed_kmh is not None:
         v = _positive("max_speed_kmh", scn.max_speed_kmh)
         if v < scn.speed_kmh:

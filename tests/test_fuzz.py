@@ -25,7 +25,10 @@ ones are cheap (`--model rrt7`, 0.05 s, tiny fits), so the file runs in about a 
 Known bugs found by this file are `xfail(strict=True)` tests at the end, each with its minimal
 reproducer; the property tests leave those regions out of their draws (`KNOWN BUG` comments)
 so that they stay green. When a bug is fixed its xfail test passes, pytest reports the strict
-XPASS as a failure: then delete the marker and widen the draw again.
+XPASS as a failure: then delete the marker and widen the draw again. No bug is open now: the
+`test_bug_*` tests are the reproducers of fixed ones, kept as regression tests (`_strict_bug`
+and the `below` / `above` / `negative` exclusions are there for the next one). A warning
+(RuntimeWarning, UserWarning) counts as a stderr line of its own, as it would on a terminal.
 
 `test_zz_report` prints how many cases were tried per reader and per option.
 """
@@ -38,6 +41,7 @@ import math
 import os
 import re
 import tempfile
+import warnings
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
@@ -119,8 +123,8 @@ _NUMBER = re.compile(rb"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 #: numbers and not-numbers put in place of a number in a CSV cell
 CSV_SPECIALS = [b"nan", b"NaN", b"-nan", b"inf", b"-inf", b"Infinity", b"1e999", b"-1e999", b"1e300",
                 b"-1e300", b"-1", b"-0.001", b"0", b"-0", b"5e-324", b"1e-320", b"", b" ", b"abc",
-                b"1,5", b'"1"', b"0x10", b"1_0", b"\xd9\xa1", b"1e", b"--1", b"1.2.3", b"\t"]
-# KNOWN BUG (test_bug_road_csv_span_overflow): |x| >= ~1e305 in a road file overflows; not drawn.
+                b"1,5", b'"1"', b"0x10", b"1_0", b"\xd9\xa1", b"1e", b"--1", b"1.2.3", b"\t", b"1e308", b"-1e308",
+                b"1.7976931348623157e308", b"-1.7976931348623157e308"]
 #: TOML values put in place of a value: wrong types, non-finite, negative, huge
 TOML_SPECIALS = [b'"1e5"', b"'x'", b"true", b"false", b"[1.0, 2.0]", b"[]", b"{ a = 1 }", b"1979-05-27",
                  b"07:32:00", b"1979-05-27T07:32:00Z", b"nan", b"-nan", b"inf", b"+inf", b"-inf", b"-1.0",
@@ -128,14 +132,17 @@ TOML_SPECIALS = [b'"1e5"', b"'x'", b"true", b"false", b"[1.0, 2.0]", b"[]", b"{ 
                  b"0b11", b"1_000", b"9223372036854775807", b"-9223372036854775808", b"[1, 'a']",
                  b"[2.0, 1.0]", b"[1.0]", b"[1.0, 2.0, 3.0]", b"[0, 1]", b"[-1, 1]", b"[nan, 1.0]",
                  b"[1.0, inf]", b"[true, false]", b"[1, 1e400]", b""]
-# KNOWN BUG (test_bug_toml_huge_integer): an integer beyond float range (1 followed by 400
-# zeros) raises OverflowError in both TOML readers; not drawn.
+#: integers beyond float range (and beyond Python's 4300-digit int() limit), drawn for TOML files
+TOML_HUGE_INTS = [b"1" + b"0" * 400, b"-1" + b"0" * 400, b"1" + b"0" * 5000]
 NON_UTF8 = [b"\xff", b"\xfe\xff", b"\xc3\x28", b"\x80", b"\xed\xa0\x80", b"\xf4\x90\x80\x80"]
 
 
 @st.composite
-def corrupted(draw, data: bytes, toml: bool):
-    """`data` with one to three random corruptions (and the names of what was done)."""
+def corrupted(draw, data: bytes, toml: bool, extra_values=()):
+    """`data` with one to three random corruptions (and the names of what was done).
+
+    `extra_values` are drawn besides the TOML / CSV specials where a number is replaced.
+    """
     done = []
     for _ in range(draw(st.integers(1, 3))):
         kind = draw(st.sampled_from(
@@ -153,7 +160,7 @@ def corrupted(draw, data: bytes, toml: bool):
             hits = list(_NUMBER.finditer(data))
             if hits:
                 m = hits[draw(st.integers(0, len(hits) - 1))]
-                new = draw(st.sampled_from(TOML_SPECIALS if toml else CSV_SPECIALS))
+                new = draw(st.sampled_from((TOML_SPECIALS if toml else CSV_SPECIALS) + list(extra_values)))
                 data = data[:m.start()] + new + data[m.end():]
         elif kind == "insert":
             i = draw(st.integers(0, len(data)))
@@ -184,7 +191,7 @@ def corrupted(draw, data: bytes, toml: bool):
             if idx:
                 k = draw(st.sampled_from(idx))
                 key = lines[k].split(b"=", 1)[0]
-                lines[k] = key + b"= " + draw(st.sampled_from(TOML_SPECIALS))
+                lines[k] = key + b"= " + draw(st.sampled_from(TOML_SPECIALS + list(extra_values)))
                 data = b"\n".join(lines)
         elif kind == "dup_key":
             idx = [k for k, ln in enumerate(lines) if b"=" in ln]
@@ -261,7 +268,7 @@ def test_params_file_valid_round_trip(case):
 @given(st.data())
 def test_params_file_corrupted(data):
     text, _ = data.draw(param_files())
-    bad, kinds = data.draw(corrupted(text.encode(), toml=True))
+    bad, kinds = data.draw(corrupted(text.encode(), toml=True, extra_values=TOML_HUGE_INTS))
     how, got = read_or_reject(load_params_file, write_bytes(bad, ".toml"))
     count("reader load_params_file (corrupted)", how)
     if how == "ok":
@@ -443,7 +450,7 @@ def test_bounds_valid_round_trip(case):
 @given(st.data())
 def test_bounds_corrupted(data):
     text, _ = data.draw(bounds_files().filter(lambda c: c[1]))
-    bad, kinds = data.draw(corrupted(text.encode(), toml=True))
+    bad, kinds = data.draw(corrupted(text.encode(), toml=True, extra_values=TOML_HUGE_INTS))
     how, got = read_or_reject(load_bounds, str(write_bytes(bad, ".toml")))
     count("reader load_bounds (corrupted)", how)
     if how == "ok":
@@ -452,15 +459,22 @@ def test_bounds_corrupted(data):
 
 # ----------------------------------------------------------------------------- the command line
 
+#: warnings that a terminal would show as stderr lines of their own (pytest's capture hides them)
+SHOWN_WARNINGS = (RuntimeWarning, UserWarning)
+
+
 def cli(*args) -> tuple[int, str, str]:
-    """Run `jaxtyre ARGS` in-process; (exit status, stdout, stderr)."""
+    """Run `jaxtyre ARGS` in-process; (exit status, stdout, stderr), stderr with a line per warning."""
     out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
+    with redirect_stdout(out), redirect_stderr(err), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         try:
             rc = main([str(a) for a in args])
         except SystemExit as e:  # argparse errors
             rc = e.code
-    return rc, out.getvalue(), err.getvalue()
+    shown = "".join(f"{w.filename}:{w.lineno}: {w.category.__name__}: {' '.join(str(w.message).split())}\n"
+                    for w in caught if issubclass(w.category, SHOWN_WARNINGS))
+    return rc, out.getvalue(), err.getvalue() + shown
 
 
 _MEMO: dict = {}
@@ -496,6 +510,7 @@ def run_contract(args: list, names: tuple = ()) -> tuple[int, str]:
             assert any(n.replace("_", "-").lower() in msg for n in names), f"{where}: {lines[0]!r} names none of {names}"
         assert not out.exists() or not any(out.iterdir()), f"{where}: left {sorted(os.listdir(out))} in --out"
     if rc == 0:
+        assert "Warning: " not in err, f"{where}: a warning on stderr: {err!r}"
         have = set(os.listdir(out))
         assert set(OUT_FILES[args[0]]) <= have, f"{where}: wrote only {sorted(have)}"
         assert not [f for f in have if f.endswith(".tmp")], f"{where}: temporary files left: {sorted(have)}"
@@ -564,7 +579,7 @@ def test_cli_simulate_road_file(case):
 
 
 @fuzz(8)
-@given(corrupted(_base_params_toml(), toml=True))
+@given(corrupted(_base_params_toml(), toml=True, extra_values=TOML_HUGE_INTS))
 def test_cli_simulate_params_file(case):
     bad, kinds = case
     path = write_bytes(bad, ".toml")
@@ -573,7 +588,7 @@ def test_cli_simulate_params_file(case):
 
 
 @fuzz(6)
-@given(corrupted(_base_tyre_toml(), toml=True))
+@given(corrupted(_base_tyre_toml(), toml=True, extra_values=TOML_HUGE_INTS))
 def test_cli_simulate_tyre_file(case):
     bad, kinds = case
     path = write_bytes(bad, ".toml")
@@ -582,34 +597,20 @@ def test_cli_simulate_tyre_file(case):
 
 
 @fuzz(4)
-@given(corrupted(_base_measured_csv(), toml=False).filter(lambda c: "non_utf8" not in c[1]))
+@given(corrupted(_base_measured_csv(), toml=False))
 def test_cli_fit_measured_file(case):
-    # KNOWN BUG (test_bug_measured_non_utf8_names_no_file): a non-UTF-8 byte gives a message
-    # without the file; such corruptions are left out here (a byte flip may still make one:
-    # then the message check is skipped, the rest of the contract still holds).
     bad, kinds = case
     path = write_bytes(bad, ".csv")
-    names = ("--measured", path.name)
-    try:
-        bad.decode("utf-8")
-    except UnicodeDecodeError:
-        names = ()
-    rc, _ = run_contract(fit_args(measured=path), names=names)
+    rc, _ = run_contract(fit_args(measured=path), names=("--measured", path.name))
     count("cli fit --measured FILE.csv", status_name(rc))
 
 
 @fuzz(4)
-@given(corrupted(b"k_z = [100000.0, 1000000.0]\n", toml=True).filter(lambda c: "non_utf8" not in c[1]))
+@given(corrupted(b"k_z = [100000.0, 1000000.0]\n", toml=True, extra_values=TOML_HUGE_INTS))
 def test_cli_fit_bounds_file(case):
-    # KNOWN BUG (test_bug_bounds_non_utf8_names_no_file): as for --measured.
     bad, kinds = case
     path = write_bytes(bad, ".toml")
-    try:
-        bad.decode("utf-8")
-        names = ("--bounds", path.name)
-    except UnicodeDecodeError:
-        names = ()
-    rc, _ = run_contract(fit_args("--bounds", path), names=names)
+    rc, _ = run_contract(fit_args("--bounds", path), names=("--bounds", path.name))
     count("cli fit --bounds FILE.toml", status_name(rc))
 
 
@@ -680,55 +681,40 @@ FIT_REFINE = _with(FIT, "--refine-steps", "1")
 OPTIONS = {
     # simulate
     "speed": (SIM, float, ["10", "0"], [NEG, HUGE, TINY], None),
-    # KNOWN BUG (test_bug_light_load_message): a load of a few newtons or less is refused by a
-    # message about the step, not naming --load; not drawn.
-    "load": (SIM, float, ["5778", "4000"], [NEG, HUGE], below(100.0)),
+    "load": (SIM, float, ["5778", "4000"], [NEG, HUGE], None),
     "duration": (without(SIM, "--duration"), float, ["0.05", "0.001"], [NEG, HUGE, st.floats(0.0, 2e-4)],
                  None),
     "dt": (SIM, float, ["1e-4", "5e-5"], [NEG, HUGE, st.floats(0.0, 1e-9)], None),  # 1e-8 would run 5e6 steps
     "sample-rate": (SIM, float, ["2000", "1000"], [NEG, HUGE, TINY], None),
-    # KNOWN BUG (test_bug_double_dash_value): --t-obstacle=-- is a traceback; not drawn.
-    "t-obstacle": (SIM, float, ["0.025"], [NEG, HUGE, TINY], lambda t: t == "--"),
+    "t-obstacle": (SIM, float, ["0.025"], [NEG, HUGE, TINY], None),
     "height": (SIM, float, ["0.0095", "0.02"], [NEG, HUGE, TINY], None),
-    # KNOWN BUG (test_bug_cleat_huge_length): length >= ~1e305 overflows, and a length that
-    # makes the road grid too long is refused without naming --length; not drawn.
-    "length": (SIM, float, ["0.03"], [NEG, INF, TINY], above(1e3)),
+    # HUGE starts at 1e6 m: a grid too long to build (a length of 1e3 .. 1e4 m would build one slowly)
+    "length": (SIM, float, ["0.03"], [NEG, HUGE, TINY], None),
     "bevel": (SIM, float, ["0.001"], [NEG, HUGE, TINY], None),
-    # KNOWN BUG (test_bug_rumble_tiny_depth): a tiny depth gives NaN heights, a warning line
-    # and a message without --depth; not drawn.
-    "depth": (RUMBLE, float, ["0.01"], [NEG, HUGE, TINY], below(1e-100)),
+    "depth": (RUMBLE, float, ["0.01"], [NEG, HUGE, TINY], None),
     "width": (RUMBLE, float, ["0.16"], [NEG, HUGE, TINY], None),
-    # KNOWN BUG (test_bug_rumble_huge_period): period >= ~1e305 overflows, and a period or
-    # count that makes the road grid too long is refused without naming the flag; not drawn.
-    "period": (RUMBLE, float, ["0.4"], [NEG, INF, TINY], above(1e3)),
-    "count": (RUMBLE, int, ["1", "3"], [st.integers(max_value=0)], above(1e4)),
+    # HUGE periods and counts of 1e7 and more: grids too long to build (as for --length)
+    "period": (RUMBLE, float, ["0.4"], [NEG, HUGE, TINY], None),
+    "count": (RUMBLE, int, ["1", "3"], [st.integers(max_value=0), st.integers(min_value=10**7)], None),
     # in-range --segments / --blocks are not drawn: one flexring compile costs ~25 s
     "segments": (FLEX, int, [], [st.integers(max_value=49), st.integers(min_value=361)], None),
     "blocks": (FLEX, int, [], [st.integers(max_value=0), st.integers(min_value=21)], None),
     # modes
-    # KNOWN BUG (test_bug_modes_tiny_load, test_bug_light_load_message): a light load gives a
-    # message without --load; not drawn.
-    "modes load": (["modes", "--model", "rrt7"], float, ["5778", "1000"], [NEG, HUGE], below(100.0)),
+    "modes load": (["modes", "--model", "rrt7"], float, ["5778", "1000"], [NEG, HUGE], None),
     # fit
-    # KNOWN BUG (test_bug_fit_huge_population): a population of 1e12 raises MemoryError, and a
-    # valid population other than 2 compiles a new evaluator (slow): neither is drawn.
-    "population": (without(FIT, "--population"), int, ["2"], [st.integers(max_value=1)], None),
+    # a valid population other than 2 compiles a new evaluator (slow): not drawn
+    "population": (without(FIT, "--population"), int, ["2"],
+                   [st.integers(max_value=1), st.integers(min_value=10**6 + 1)], None),
     "generations": (without(FIT, "--generations"), int, ["0"], [st.integers(max_value=-1)], None),
     "refine-steps": (without(FIT, "--refine-steps"), int, ["0", "1"], [st.integers(max_value=-1)], None),
-    # KNOWN BUG (test_bug_fit_negative_refine_patience): checked only after the search, which
-    # has left checkpoint.npz in --out; negative values are not drawn.
-    "refine-patience": (FIT_REFINE, int, ["0", "10"], [st.integers(0, 10**6)], negative),
-    # KNOWN BUG (test_bug_fit_seed_out_of_int64): |seed| >= 2**63 raises OverflowError; not drawn.
-    "seed": (FIT, int, ["0", "7", "-1"], [st.integers(-2**63, 2**63 - 1)], out_of_int64),
-    # KNOWN BUG (test_bug_fit_lr_not_checked): --lr is never checked; only the contract's weak
-    # form (runs or exit 2) is asserted here, the strict one in the xfail test.
-    # KNOWN BUG (test_bug_double_dash_value): --lr=-- is a traceback; not drawn.
-    "lr": (FIT_REFINE, float, ["3e-3"], [NEG, HUGE], lambda t: t == "--"),
+    "refine-patience": (FIT_REFINE, int, ["0", "10"], [st.integers(max_value=10**6 + 10)], None),
+    "seed": (FIT, int, ["0", "7"], [st.integers(-2**70, 2**70)], None),
+    "lr": (FIT_REFINE, float, ["3e-3"], [NEG, HUGE], None),
 }
 #: options whose value may be negative
-SIGNED = {"seed"}
+SIGNED: set = set()
 #: options whose forbidden values (non-finite, negative) are not yet rejected (known bugs)
-UNCHECKED = {"lr"}
+UNCHECKED: set = set()
 EXAMPLES = {"population": 5, "generations": 4, "refine-steps": 3, "refine-patience": 3, "seed": 4, "lr": 3,
             "segments": 10, "blocks": 10}
 
@@ -796,154 +782,156 @@ def _strict_bug(reason):
     return pytest.mark.xfail(strict=True, reason=reason)
 
 
-@_strict_bug("OverflowError traceback: jaxtyre simulate --model rrt7 --duration 10 --sample-rate 1e308 "
-             "(scenario.check_step: int(round(duration * sample_rate)) of inf)")
 def test_bug_sample_rate_overflow():
+    """Fixed (a strict xfail before): OverflowError traceback: jaxtyre simulate --model rrt7 --duration 10
+    --sample-rate 1e308 (scenario.check_step: int(round(duration * sample_rate)) of inf)"""
     assert _contract_holds(["simulate", "--model", "rrt7", "--duration", "10", "--sample-rate", "1e308"])
 
 
-@_strict_bug("OverflowError traceback: jaxtyre simulate --model rrt7 --duration 0.05 --length 1e308 "
-             "(road.profiles._symmetric_grid: int(ceil(inf)))")
 def test_bug_cleat_huge_length():
+    """Fixed (a strict xfail before): OverflowError traceback: jaxtyre simulate --model rrt7 --duration
+    0.05 --length 1e308 (road.profiles._symmetric_grid: int(ceil(inf)))"""
     assert _contract_holds(SIM + ["--length", "1e308"], ("length",))
 
 
-@_strict_bug("OverflowError traceback: jaxtyre simulate --model rrt7 --duration 0.05 --road rumble --period 1e308 "
-             "(road.profiles._symmetric_grid: int(ceil(inf)))")
 def test_bug_rumble_huge_period():
+    """Fixed (a strict xfail before): OverflowError traceback: jaxtyre simulate --model rrt7 --duration
+    0.05 --road rumble --period 1e308 (road.profiles._symmetric_grid: int(ceil(inf)))"""
     assert _contract_holds(RUMBLE + ["--period", "1e308"], ("period",))
 
 
-@_strict_bug("two stderr lines (numpy RuntimeWarning + error) and a message naming z, not --depth: "
-             "jaxtyre simulate --model rrt7 --duration 0.05 --road rumble --depth 1e-320")
 def test_bug_rumble_tiny_depth():
+    """Fixed (a strict xfail before): two stderr lines (numpy RuntimeWarning + error) and a message naming
+    z, not --depth: jaxtyre simulate --model rrt7 --duration 0.05 --road rumble --depth 1e-320"""
     assert _contract_holds(RUMBLE + ["--depth", "1e-320"], ("depth",))
 
 
-@_strict_bug("message names neither --load nor its value ('Array must not contain infs or NaNs'): "
-             "jaxtyre modes --model rrt7 --load 1e-300")
 def test_bug_modes_tiny_load():
+    """Fixed (a strict xfail before): message names neither --load nor its value ('Array must not contain
+    infs or NaNs'): jaxtyre modes --model rrt7 --load 1e-300"""
     assert _contract_holds(["modes", "--model", "rrt7", "--load", "1e-300"], ("load",))
 
 
-@_strict_bug("OverflowError traceback: a road file whose x spans more than ~1e305 m, "
-             "printf 'x_m,z_m\\n-1e308,0\\n1e308,0\\n' > r.csv; jaxtyre simulate --model rrt7 --road r.csv "
-             "(road.profiles.sampled: int(ceil(inf)))")
 def test_bug_road_csv_span_overflow():
+    r"""Fixed (a strict xfail before): OverflowError traceback: a road file whose x spans more than ~1e305
+    m, printf 'x_m,z_m\n-1e308,0\n1e308,0\n' > r.csv; jaxtyre simulate --model rrt7 --road r.csv
+    (road.profiles.sampled: int(ceil(inf)))"""
     path = write_bytes(b"x_m,z_m\n-1e308,0\n1e308,0\n", ".csv")
-    how, _ = read_or_reject(from_csv, path)  # raises OverflowError today
+    how, _ = read_or_reject(from_csv, path)
     assert how == "rejected"
     assert _contract_holds(SIM + ["--road", str(path)], ("--road", path.name))
 
 
-@_strict_bug("csv.Error traceback: a cell over 131072 characters, "
-             "python -c \"print('x_m,z_m'); print('0,' + '1'*200000); print('1,0')\" > r.csv; "
-             "jaxtyre simulate --model rrt7 --road r.csv")
 def test_bug_road_csv_huge_field():
+    """Fixed (a strict xfail before): csv.Error traceback: a cell over 131072 characters, python -c
+    "print('x_m,z_m'); print('0,' + '1'*200000); print('1,0')" > r.csv; jaxtyre simulate --model rrt7
+    --road r.csv"""
     path = write_bytes(b"x_m,z_m\n0," + b"1" * 200_000 + b"\n1,0\n", ".csv")
     assert read_or_reject(from_csv, path)[0] == "rejected"
 
 
-@_strict_bug("csv.Error traceback: a cell over 131072 characters in a measured file, "
-             "jaxtyre fit --measured m.csv (m.csv: t_s,Fx_N,Fz_N then a row with a 200000-digit Fx_N)")
 def test_bug_measured_csv_huge_field():
+    """Fixed (a strict xfail before): csv.Error traceback: a cell over 131072 characters in a measured
+    file, jaxtyre fit --measured m.csv (m.csv: t_s,Fx_N,Fz_N then a row with a 200000-digit Fx_N)"""
     rows = b"t_s,Fx_N,Fz_N\n" + b"".join(b"%d,0,5000\n" % i for i in range(12))
     path = write_bytes(rows.replace(b"1,0,5000", b"1," + b"1" * 200_000 + b",5000", 1), ".csv")
     assert read_or_reject(read_measured, str(path))[0] == "rejected"
 
 
-@_strict_bug("OverflowError traceback: an integer beyond float range in a parameter file, "
-             "python -c \"print('k_z = 1' + '0'*400)\" > p.toml; jaxtyre simulate --params p.toml "
-             "(paramfile/params.check_value: float(int))")
 def test_bug_toml_huge_integer_params():
+    """Fixed (a strict xfail before): OverflowError traceback: an integer beyond float range in a parameter
+    file, python -c "print('k_z = 1' + '0'*400)" > p.toml; jaxtyre simulate --params p.toml
+    (paramfile/params.check_value: float(int))"""
     path = write_bytes(b"k_z = 1" + b"0" * 400 + b"\n", ".toml")
     assert read_or_reject(load_params_file, path)[0] == "rejected"
     assert _contract_holds(SIM + ["--params", str(path)], (path.name,))
 
 
-@_strict_bug("OverflowError traceback: an integer beyond float range in a bounds file, "
-             "python -c \"print('k_z = [1, 1' + '0'*400 + ']')\" > b.toml; jaxtyre fit ... --bounds b.toml "
-             "(identify.load_bounds: float(int))")
 def test_bug_toml_huge_integer_bounds():
+    """Fixed (a strict xfail before): OverflowError traceback: an integer beyond float range in a bounds
+    file, python -c "print('k_z = [1, 1' + '0'*400 + ']')" > b.toml; jaxtyre fit ... --bounds b.toml
+    (identify.load_bounds: float(int))"""
     path = write_bytes(b"k_z = [1, 1" + b"0" * 400 + b"]\n", ".toml")
     assert read_or_reject(load_bounds, str(path))[0] == "rejected"
 
 
-@_strict_bug("message names no file or flag ('utf-8' codec can't decode byte 0xff ...): "
-             "printf 't_s,Fx_N,Fz_N\\n0,0,1\\xff\\n' > m.csv; jaxtyre fit --measured m.csv "
-             "(measurement.read_measured opens without catching UnicodeDecodeError)")
 def test_bug_measured_non_utf8_names_no_file():
+    r"""Fixed (a strict xfail before): message names no file or flag ('utf-8' codec can't decode byte 0xff
+    ...): printf 't_s,Fx_N,Fz_N\n0,0,1\xff\n' > m.csv; jaxtyre fit --measured m.csv
+    (measurement.read_measured opens without catching UnicodeDecodeError)"""
     rows = b"t_s,Fx_N,Fz_N\n" + b"".join(b"%d,0,5000\n" % i for i in range(12)) + b"\xff\n"
     path = write_bytes(rows, ".csv")
     assert _contract_holds(fit_args(measured=path), ("--measured", path.name))
 
 
-@_strict_bug("message names no file or flag: printf 'k_z = [1, 2]\\n\\xff\\n' > b.toml; "
-             "jaxtyre fit ... --bounds b.toml (identify.load_bounds does not catch UnicodeDecodeError)")
 def test_bug_bounds_non_utf8_names_no_file():
+    r"""Fixed (a strict xfail before): message names no file or flag: printf 'k_z = [1, 2]\n\xff\n' >
+    b.toml; jaxtyre fit ... --bounds b.toml (identify.load_bounds does not catch UnicodeDecodeError)"""
     path = write_bytes(b"k_z = [100000.0, 1000000.0]\n\xff\n", ".toml")
     assert _contract_holds(fit_args("--bounds", path), ("--bounds", path.name))
 
 
-@_strict_bug("MemoryError traceback: jaxtyre fit --model rrt7 --measured m.csv --population 1000000000000 "
-             "--generations 0 --refine-steps 0 (no upper limit; numpy cannot allocate 7 TiB)")
 def test_bug_fit_huge_population():
+    """Fixed (a strict xfail before): MemoryError traceback: jaxtyre fit --model rrt7 --measured m.csv
+    --population 1000000000000 --generations 0 --refine-steps 0 (no upper limit; numpy cannot allocate 7
+    TiB)"""
     args = _with(fit_args(), "--population", "1000000000000")
     assert _contract_holds(args, ("population",))
 
 
-@_strict_bug("OverflowError traceback: jaxtyre fit --model rrt7 --measured m.csv --seed 18446744073709551616 "
-             "(jax.random.PRNGKey of a seed beyond int64)")
 def test_bug_fit_seed_out_of_int64():
+    """Fixed (a strict xfail before): OverflowError traceback: jaxtyre fit --model rrt7 --measured m.csv
+    --seed 18446744073709551616 (jax.random.PRNGKey of a seed beyond int64)"""
     assert _contract_holds(fit_args("--seed", str(2**64)), ("seed",))
 
 
-@_strict_bug("message does not name --seed ('expected non-negative integer'), given only after the search: "
-             "jaxtyre fit --model rrt7 --measured m.csv --refine-steps 1 --seed -5 "
-             "(numpy default_rng(seed + k) in fit.run_fit)")
 def test_bug_fit_negative_seed_with_refinement():
+    """Fixed (a strict xfail before): message does not name --seed ('expected non-negative integer'), given
+    only after the search: jaxtyre fit --model rrt7 --measured m.csv --refine-steps 1 --seed -5 (numpy
+    default_rng(seed + k) in fit.run_fit)"""
     args = _with(fit_args("--seed", "-5"), "--refine-steps", "1")
     assert _contract_holds(args, ("seed",))
 
 
-@_strict_bug("--refine-patience -1 is checked only after the search, which has already written "
-             "checkpoint.npz into --out: jaxtyre fit --model rrt7 --measured m.csv --generations 1 "
-             "--refine-steps 1 --refine-patience -1 --out D; ls D")
 def test_bug_fit_negative_refine_patience():
+    """Fixed (a strict xfail before): --refine-patience -1 is checked only after the search, which has
+    already written checkpoint.npz into --out: jaxtyre fit --model rrt7 --measured m.csv --generations 1
+    --refine-steps 1 --refine-patience -1 --out D; ls D"""
     args = _with(_with(fit_args("--refine-patience", "-1"), "--refine-steps", "1"), "--generations", "1")
     assert _contract_holds(args, ("refine-patience",))
 
 
-@_strict_bug("--lr is never checked: jaxtyre fit --model rrt7 --measured m.csv --refine-steps 1 --lr nan "
-             "(also -1, inf) exits 0")
 def test_bug_fit_lr_not_checked():
+    """Fixed (a strict xfail before): --lr is never checked: jaxtyre fit --model rrt7 --measured m.csv
+    --refine-steps 1 --lr nan (also -1, inf) exits 0"""
     for v in ("nan", "inf", "-1"):
         args = _with(fit_args("--lr", v), "--refine-steps", "1")
         rc, _ = run_contract(args, ("lr",))
         assert rc == 2, f"--lr {v}: exit {rc}"
 
 
-@_strict_bug("message names neither --length nor its value ('cleat: the grid would have 2000002727 samples "
-             "(> 20000000); dx = 0.0005 m is too small'): jaxtyre simulate --model rrt7 --duration 0.05 --length 1e6 "
-             "(likewise --road rumble --period 1e6 and --road rumble --count 10000000)")
 def test_bug_road_grid_message_names_no_flag():
+    """Fixed (a strict xfail before): message names neither --length nor its value ('cleat: the grid would
+    have 2000002727 samples (> 20000000); dx = 0.0005 m is too small'): jaxtyre simulate --model rrt7
+    --duration 0.05 --length 1e6 (likewise --road rumble --period 1e6 and --road rumble --count
+    10000000)"""
     assert _contract_holds(SIM + ["--length", "1e6"], ("length",))
     assert _contract_holds(RUMBLE + ["--period", "1e6"], ("period",))
     assert _contract_holds(RUMBLE + ["--count", "10000000"], ("count",))
 
 
-@_strict_bug("message names neither --load nor its value ('the tyre's fastest mode (|lambda| = 2.168e+14 1/s) "
-             "needs a step of 9.22e-15 s ...'): jaxtyre simulate --model rrt7 --duration 0.05 --load 1e-6; "
-             "likewise jaxtyre modes --model rrt7 --load 1e-6")
 def test_bug_light_load_message():
+    """Fixed (a strict xfail before): message names neither --load nor its value ('the tyre's fastest mode
+    (|lambda| = 2.168e+14 1/s) needs a step of 9.22e-15 s ...'): jaxtyre simulate --model rrt7
+    --duration 0.05 --load 1e-6; likewise jaxtyre modes --model rrt7 --load 1e-6"""
     assert _contract_holds(SIM + ["--load", "1e-6"], ("load",))
     assert _contract_holds(["modes", "--model", "rrt7", "--load", "1e-6"], ("load",))
 
 
-@_strict_bug("TypeError traceback: jaxtyre simulate --model rrt7 --duration 0.05 --t-obstacle=-- "
-             "(argparse gives [] for the value '--'; scenario.build_road compares it with 0); likewise "
-             "jaxtyre fit ... --refine-steps 1 --lr=-- (optax multiplies by the list)")
 def test_bug_double_dash_value():
+    """Fixed (a strict xfail before): TypeError traceback: jaxtyre simulate --model rrt7 --duration 0.05
+    --t-obstacle=-- (argparse gives [] for the value '--'; scenario.build_road compares it with 0);
+    likewise jaxtyre fit ... --refine-steps 1 --lr=-- (optax multiplies by the list)"""
     assert _contract_holds(SIM + ["--t-obstacle=--"], ("t-obstacle",))
     assert _contract_holds(FIT_REFINE + ["--lr=--", "--measured", str(base_measured())], ("lr",))
 

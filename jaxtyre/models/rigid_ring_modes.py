@@ -156,6 +156,9 @@ def modes(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0) -> l
     """
     a0, names = linearise(p.replace(**{n: 0.0 for n in DAMPERS}), cfg, condition, load)
     a, _ = linearise(p, cfg, condition, load)
+    if not (np.all(np.isfinite(a0)) and np.all(np.isfinite(a))):
+        raise ValueError(f"load = {load:g} N: the tyre linearised at this load ({condition}) has infinite or NaN "
+                         f"entries, so it has no modes (a very light load or extreme parameters)")
     lam, vec = np.linalg.eig(a0)
     lam_t, vec_t = np.linalg.eig(a0.T)  # left eigenvectors: w^H = u^T
     forms = _energy_forms(names, p)

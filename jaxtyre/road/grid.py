@@ -101,6 +101,9 @@ def check_real(where: str, name: str, value, rule: str = "finite", unit: str = "
         raise ValueError(f"{where}: {name} must be a real number ({unit}), got {value!r}")
     try:
         v = float(value)
+    except OverflowError:  # an integer beyond float range
+        raise ValueError(f"{where}: {name} must be finite ({unit}), got an integer of "
+                         f"{int(value).bit_length()} bits") from None
     except (TypeError, *_TRACER_ERRORS):
         raise ValueError(
             f"{where}: {name} must be a concrete real scalar ({unit}), got {value!r}"

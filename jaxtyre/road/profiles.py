@@ -106,16 +106,40 @@ def _check_dx(where: str, dx) -> float:
     return check_real(where, "dx", dx, "> 0")
 
 
-def _symmetric_grid(where: str, x_ref: float, half: float, dx: float) -> tuple[float, np.ndarray]:
-    r"""Offsets $s_k = k\,\Delta x$, $k = -K \dots K$, $K = \lceil half/\Delta x \rceil$; returns $(x_0, s)$."""
-    K = int(math.ceil(half / dx - _EDGE_TOL))
+def _samples_text(n: float) -> str:
+    """A sample count for a message: exact when it is an ordinary number, else rounded."""
+    if not math.isfinite(n):
+        return "more than 1e308"
+    return f"{int(n)}" if n < 1e15 else f"about {n:.3g}"
+
+
+def _too_long(where: str, cause: str, n: float, dx: float) -> ValueError:
+    return ValueError(
+        f"{where}: {cause} gives {_samples_text(n)} road samples at dx = {dx!r} m (at most {MAX_SAMPLES})"
+    )
+
+
+def _symmetric_grid(where: str, x_ref: float, half: float, dx: float,
+                    cause: str | None = None) -> tuple[float, np.ndarray]:
+    r"""Offsets $s_k = k\,\Delta x$, $k = -K \dots K$, $K = \lceil half/\Delta x \rceil$; returns $(x_0, s)$.
+
+    `cause` names the inputs that set `half` (`"length = 0.019 m"`) in the error for a grid
+    of more than `MAX_SAMPLES` samples (default: dx).
+    """
+    k = half / dx - _EDGE_TOL  # Python floats: inf on overflow, never an exception
+    if not (math.isfinite(k) and 2.0 * k + 1.0 <= MAX_SAMPLES + 2):
+        raise _too_long(where, cause or f"half width {half!r} m", 2.0 * k + 1.0, dx)
+    K = int(math.ceil(k))
     n = 2 * K + 1
     if n > MAX_SAMPLES:
-        raise ValueError(
-            f"{where}: the grid would have {n} samples (> {MAX_SAMPLES}); dx = {dx!r} m is too small"
-        )
+        raise _too_long(where, cause or f"half width {half!r} m", n, dx)
     s = dx * np.arange(-K, K + 1, dtype=np.float64)
     return x_ref - K * dx, s
+
+
+def _largest(*terms: tuple[float, str]) -> str:
+    """The text of the largest of `(size, text)` terms: what makes a grid long."""
+    return max(terms, key=lambda t: t[0])[1]
 
 
 def _resolvable(where: str, name: str, value: float, dx: float) -> None:
@@ -182,7 +206,8 @@ def cleat(
             )
     else:
         ez = 0.0
-    x0, s = _symmetric_grid(where, x_ref, L / 2 + margin, dx)
+    x0, s = _symmetric_grid(where, x_ref, L / 2 + margin, dx,
+                            _largest((L / 2, f"length = {L!r} m"), (margin, f"margin = {margin!r} m")))
     u = np.abs(s)
     tol = _EDGE_TOL * dx
     z = np.where(u <= L / 2 + tol, h, 0.0)
@@ -206,7 +231,7 @@ def step(
     h = check_real(where, "height", height, "> 0")
     x_ref, dx, margin = _common(where, x_ref, dx, margin)
     _resolvable(where, "margin", margin, dx)
-    x0, s = _symmetric_grid(where, x_ref, margin, dx)
+    x0, s = _symmetric_grid(where, x_ref, margin, dx, f"margin = {margin!r} m")
     z = np.where(s >= -_EDGE_TOL * dx, h, 0.0)
     return Profile(x0, dx, z, x_ref)
 
@@ -229,7 +254,8 @@ def bump(
     L = check_real(where, "length", length, "> 0")
     x_ref, dx, margin = _common(where, x_ref, dx, margin)
     _resolvable(where, "length", L, dx)
-    x0, s = _symmetric_grid(where, x_ref, L / 2 + margin, dx)
+    x0, s = _symmetric_grid(where, x_ref, L / 2 + margin, dx,
+                            _largest((L / 2, f"length = {L!r} m"), (margin, f"margin = {margin!r} m")))
     u = np.abs(s)  # cos is even about the centre: this keeps the samples exactly symmetric
     z = np.where(u <= L / 2, 0.5 * h * (1.0 + np.cos(2.0 * np.pi * u / L)), 0.0)
     return Profile(x0, dx, z, x_ref)
@@ -241,7 +267,7 @@ def groove_radius(depth: float, width: float) -> float:
     The circle through the groove edges $(\pm w/2, 0)$ and its bottom $(0, -d)$:
     $R = (w^2/4 + d^2)/(2 d)$.
     """
-    return (width**2 / 4.0 + depth**2) / (2.0 * depth)
+    return (width**2 / 4.0 + depth**2) / (2.0 * depth)  # inf (no exception) for a depth of ~1e-308 or less
 
 
 def groove_height(u, depth: float, width: float):
@@ -250,13 +276,20 @@ def groove_height(u, depth: float, width: float):
     $$ z(u) = (R - d) - \sqrt{R^2 - u^2}, \quad |u| \le w/2, $$
 
     zero beyond; $z(0) = -d$ and $z(\pm w/2) = 0$ since $R^2 - w^2/4 = (R - d)^2$.
+    It is evaluated as the equal
+    $z(u) = -(w^2/4 - u^2) / (\sqrt{(R - u)(R + u)} + R - d)$ (as $2Rd - d^2 = w^2/4$), which
+    has no cancellation for a shallow groove (a large $R$) and no overflow: a depth so small
+    that $R$ overflows to infinity gives the flat road it tends to, without a warning.
     NumPy in, NumPy out (a builder helper).
     """
     R = groove_radius(depth, width)
     u = np.abs(np.asarray(u, dtype=np.float64))
     inside = u <= width / 2
     uc = np.where(inside, u, 0.0)
-    return np.where(inside, np.minimum((R - depth) - np.sqrt(R * R - uc * uc), 0.0), 0.0)
+    root = np.sqrt(np.maximum(R - uc, 0.0)) * np.sqrt(R + uc)  # sqrt(R^2 - u^2); R >= w/2 >= u
+    den = root + (R - depth)  # 0 only on the edge of a half-circle groove (d = w/2, u = w/2), where z = 0
+    z = -(width * width / 4.0 - uc * uc) / np.where(den > 0.0, den, 1.0)
+    return np.where(inside & (den > 0.0), np.minimum(z, 0.0), 0.0)
 
 
 def rumble(
@@ -286,8 +319,14 @@ def rumble(
         raise ValueError(f"{where}: depth = {d!r} m must be <= width/2 = {w / 2!r} m")
     if p < w:
         raise ValueError(f"{where}: period = {p!r} m must be >= width = {w!r} m")
-    half = (N - 1) / 2 * p + w / 2
-    x0, s = _symmetric_grid(where, x_ref, half + margin, dx)
+    if N > MAX_SAMPLES:  # every groove takes at least two samples (p >= w >= 2 dx)
+        raise _too_long(where, f"count = {N if N < 10**15 else f'about {float(min(N, 10**300)):.3g}'} grooves",
+                        2.0 * min(N, 10**300), dx)
+    pattern = (N - 1) / 2 * p  # a float, inf when huge
+    half = pattern + w / 2
+    x0, s = _symmetric_grid(where, x_ref, half + margin, dx,
+                            _largest((pattern, f"count = {N} grooves at period = {p!r} m"),
+                                     (w / 2, f"width = {w!r} m"), (margin, f"margin = {margin!r} m")))
     u = np.abs(s)  # the pattern is symmetric about x_ref
     z = np.zeros_like(s)
     for j in range(N):
@@ -318,22 +357,34 @@ def sampled(x, z, dx: float | None = None, x_ref: float | None = None) -> Profil
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise ValueError(f"{where}: {name} must be finite, got {name}[{bad[0]}] = {v[bad[0]]!r}")
-    bad = np.flatnonzero(np.diff(x) <= 0.0)
+    with np.errstate(over="ignore"):  # x spanning more than ~1.8e308 m: an infinite step, refused below
+        steps = np.diff(x)
+    bad = np.flatnonzero(steps <= 0.0)
     if bad.size:
         i = int(bad[0]) + 1
         raise ValueError(
             f"{where}: x must be strictly increasing, got x[{i}] = {x[i]!r} <= x[{i - 1}] = {x[i - 1]!r}"
         )
     if dx is None:
-        dx = min(DEFAULT_DX, float(np.median(np.diff(x))))
+        with np.errstate(invalid="ignore"):  # a median of infinite steps
+            dx = min(DEFAULT_DX, float(np.median(steps)))
     dx = _check_dx(where, dx)
-    x_ref = 0.5 * (x[0] + x[-1]) if x_ref is None else check_real(where, "x_ref", x_ref)
-    n = int(math.ceil((x[-1] - x[0]) / dx - _EDGE_TOL)) + 1
+    span = float(x[-1]) - float(x[0])  # Python floats: inf on overflow, no warning
+    k = span / dx - _EDGE_TOL
+    if not (math.isfinite(k) and k + 1.0 <= MAX_SAMPLES + 1):
+        raise _too_long(where, f"x from {float(x[0])!r} to {float(x[-1])!r} m", k + 1.0, dx)
+    n = int(math.ceil(k)) + 1
     if n > MAX_SAMPLES:
-        raise ValueError(f"{where}: the grid would have {n} samples (> {MAX_SAMPLES}); dx = {dx!r} m is too small")
+        raise _too_long(where, f"x from {float(x[0])!r} to {float(x[-1])!r} m", n, dx)
     n = max(n, 2)
+    x_ref = 0.5 * (x[0] + x[-1]) if x_ref is None else check_real(where, "x_ref", x_ref)  # no overflow: |x| < 1e20 here
     xg = x[0] + dx * np.arange(n, dtype=np.float64)
     return Profile(float(x[0]), dx, np.interp(xg, x, z), float(x_ref))
+
+
+def _cell(text: str, limit: int = 40) -> str:
+    """`repr` of a CSV cell for a message, shortened when long."""
+    return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
 
 
 def from_csv(path, dx: float | None = None, x_ref: float | None = None) -> Profile:
@@ -344,12 +395,18 @@ def from_csv(path, dx: float | None = None, x_ref: float | None = None) -> Profi
     one-line `ValueError` naming the file, line and value. Resampled by `sampled`.
     """
     path = Path(path)
-    with path.open(newline="") as fh:
-        rows = [
-            (lineno, row)
-            for lineno, row in enumerate(csv.reader(fh), start=1)
-            if row and any(c.strip() for c in row) and not row[0].lstrip().startswith("#")
-        ]
+    with path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        try:
+            rows = [
+                (lineno, row)
+                for lineno, row in enumerate(reader, start=1)
+                if row and any(c.strip() for c in row) and not row[0].lstrip().startswith("#")
+            ]
+        except csv.Error as err:  # a cell longer than csv.field_size_limit(), ...
+            raise ValueError(f"{path}: line {reader.line_num}: not readable as CSV ({err})") from None
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
     if not rows:
         raise ValueError(f"{path}: empty CSV, need a header with columns x_m and z_m")
     header = [c.strip() for c in rows[0][1]]
@@ -365,9 +422,9 @@ def from_csv(path, dx: float | None = None, x_ref: float | None = None) -> Profi
             try:
                 v = float(cell)
             except ValueError:
-                raise ValueError(f"{path}: line {lineno}: {col} = {cell!r} is not a number") from None
+                raise ValueError(f"{path}: line {lineno}: {col} = {_cell(cell)} is not a number") from None
             if not math.isfinite(v):
-                raise ValueError(f"{path}: line {lineno}: {col} = {cell!r} must be finite")
+                raise ValueError(f"{path}: line {lineno}: {col} = {_cell(cell)} must be finite")
             vals.append(v)
         xs.append(vals[0])
         zs.append(vals[1])
