@@ -103,7 +103,9 @@ def _run(command, a) -> int:
 # ----------------------------------------------------------------------------- arguments
 
 def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
-    p.add_argument("--model", default="rrt10", help="rrt10, rrt8 or rrt7 (simulate also: flexring)")
+    from .model import DEFAULT_MODEL, MODEL_NAMES
+
+    p.add_argument("--model", default=DEFAULT_MODEL, help=f"tyre model: {', '.join(MODEL_NAMES)}")
     p.add_argument("--tyre", default="frey_ps2", help="built-in tyre name or a parameter TOML file")
     p.add_argument("--params", dest="params_file", default=None, help="TOML file overriding parameters")
     p.add_argument("--load", type=float, default=5778.0, help="static vertical wheel load, N")
@@ -183,7 +185,7 @@ def cmd_simulate(a) -> int:
         write_csv(os.path.join(out, "trace.csv"), cols)
         write_trace_png(os.path.join(out, "trace.png"), cols,
                         f"{a.model} {a.tyre} {a.rig} {a.road} {a.speed:g} km/h {a.load:g} N")
-        for name, fig in b.model.figures(b, b()).items():  # the model's own figures (flexring: belt.png)
+        for name, fig in b.model.figures(b, b()).items():  # the model's own figures (e.g. the belt's shape)
             save_figure(fig, os.path.join(out, name))
         summary["wall_s"] = time.perf_counter() - t0
         write_json(os.path.join(out, "summary.json"), summary)

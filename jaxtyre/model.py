@@ -240,6 +240,8 @@ def _registry() -> dict[str, Callable[[], AbstractTyreModel]]:
 
 #: The models by name. A new model adds one entry in `_registry`.
 MODEL_NAMES = ("rrt10", "rrt8", "rrt7", "flexring")
+#: The command line's and `Scenario`'s default model.
+DEFAULT_MODEL = "rrt10"
 
 
 def get_model(name: str) -> AbstractTyreModel:

@@ -136,3 +136,14 @@ def test_library_errors_name_the_field():
         jt.jacobian(jt.build(SCENARIOS["rrt10"]), ["a_e"])
     with pytest.raises(ValueError, match="Measurement.t"):
         jt.Measurement(np.arange(5.0), np.zeros(5), np.zeros(5))
+
+
+def test_every_registered_model_is_named_and_implements_the_interface():
+    from jaxtyre.model import _registry
+
+    reg = _registry()
+    assert tuple(reg) == jt.MODEL_NAMES
+    for name, make in reg.items():
+        m = make()
+        assert isinstance(m, jt.AbstractTyreModel) and m.name == name
+        assert set(m.default_free()) <= set(m.param_names())
