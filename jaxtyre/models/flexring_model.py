@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model import AbstractTyreModel, Built
+from .flexring import RIM_X
 from ..simulate import Trace
 
 NEWTON_ITERS = 12  # at most this many traced Newton iterations of the start (from the build's shape)
@@ -132,7 +133,15 @@ class FlexRingModel(AbstractTyreModel):
         return q0, rolling_start(params, q0, rig.speed, rig.speed / params.r_belt)
 
     def stable_step(self, scn, params, rig, road) -> float:
-        raise NotImplementedError("the flexible ring's step comes with its static solve (see build)")
+        """`STEP_SAFETY` of the velocity Verlet limit at the static state on `rig`, dividing the
+        output interval (`build` takes it from its own static solve; this repeats that solve)."""
+        from ..flexring_sim import stable_step
+        from .flexring_static import longest_step, static_solve
+
+        q0, _ = static_solve(params, road, float(rig.load), x_r=float(rig.x_start),
+                             spin=float(rig.speed) / params.r_belt, z_road=float(rig.z_road0))
+        limit, _ = longest_step(params, road, q0)
+        return stable_step(limit, scn.sample_rate) if scn.dt is None else float(scn.dt)
 
     def rig_at(self, b: Built, speed):
         t_obs = dict(b.info).get("t_obstacle")
@@ -174,8 +183,6 @@ class FlexRingModel(AbstractTyreModel):
         fb = build_flex(scn)  # validation, static solve, stable step (ValueError on bad input)
         p, spec = fb["params"], fb["rig"]
         builtin = scn.road in roads.BUILDERS
-        from .flexring import RIM_X
-
         x_start = float(np.asarray(fb["q0"])[RIM_X])
         z_road0 = 0.0 if builtin else float(np.asarray(fb["profile"].z)[0])
         rig = FlexRig(spec.quarter_car, spec.speed, spec.m_rim, spec.m_body, spec.k_susp, spec.c_susp,
