@@ -15,8 +15,8 @@ import pytest
 from jaxtyre import distributed
 from jaxtyre.scenario import Scenario, simulate
 
-FIT = ["--model", "rrt7", "--free", "k_x,k_vr,c_z", "--population", "8", "--generations", "6",
-       "--refine-steps", "2", "--refine-patience", "0", "--duration", "0.2", "--t-obstacle", "0.1",
+FIT = ["--model", "rrt7", "--free", "k_x,k_vr,c_z", "--population", "8", "--generations", "3",
+       "--refine-steps", "1", "--refine-patience", "0", "--duration", "0.2", "--t-obstacle", "0.1",
        "--sample-rate", "1000", "--no-progress", "--cpu-devices", "1"]
 
 

@@ -216,7 +216,7 @@ def test_peak_force_converges_in_the_segment_count(cleat):
 
 
 def test_bad_discretisation_is_rejected():
-    with pytest.raises(ValueError, match="--segments = 20"):
+    with pytest.raises(ValueError, match="segments = 20"):
         flexring_tyre("frey_ps2", n_seg=20)
     with pytest.raises(ValueError, match="built-in tyre"):
         build_flex(Scenario(model="flexring", tyre="no_such_file.toml"))
