@@ -1,12 +1,11 @@
 """The rumble-strip ride study (`jaxtyre experiment rumble-strips`): geometry, the van corner's
-physics, the batched simulation against single runs of the ordinary path, and the written files.
+physics against independent hand calculations (a 2-DOF eigenproblem, the series springs), the batched
+simulation against single runs of the ordinary `Scenario` path, and the written predictions' physics.
 
 Short durations keep it fast: the physics is the same, only fewer grooves are crossed.
 """
 
 import csv
-import json
-import math
 import os
 
 import numpy as np
@@ -40,12 +39,12 @@ def test_the_35_cases_and_their_durations():
 def test_groove_geometry_is_the_milling_drum_arc():
     w, p = R.GROOVE_WIDTH, R.DEFAULT_PERIOD
     assert w == 0.160 and p == 0.305
-    n, dx = 4000, 0.5e-3
+    dx = 0.5e-3
     for d_mm in R.DEPTHS_MM:
         d = d_mm * 1e-3
         radius = (w**2 / 4 + d**2) / (2 * d)
         assert road.groove_radius(d, w) == pytest.approx(radius, rel=1e-12)
-        prof = R.strip_profile(d, 3, p, n, dx)
+        prof = R.strip_profile(d, 3, p, dx)
         x, z = np.asarray(prof.x), np.asarray(prof.z)
         centres = R.groove_centres(3, p)
         assert centres[0] - w / 2 == pytest.approx(0.0, abs=1e-15)  # first leading edge at x = 0
@@ -59,6 +58,7 @@ def test_groove_geometry_is_the_milling_drum_arc():
             assert z[inside] == pytest.approx(circle, abs=1e-12)
         lands = np.all(np.abs(x[:, None] - centres[None, :]) > w / 2 + 1e-9, axis=1)
         assert np.all(z[lands] == 0.0) and z.min() == pytest.approx(-d, abs=1e-12)
+        assert prof.x0 == pytest.approx(-R.X_LEAD, abs=1e-12)  # flat lead-in, first edge at x = 0
 
 
 def test_groove_count_fills_the_duration_and_the_window_fits():
@@ -78,71 +78,121 @@ def test_groove_count_fills_the_duration_and_the_window_fits():
 
 
 def test_cut_strip_table_equals_the_envelope_of_the_shorter_strip():
-    """The batch's road (the longest strip's table, cut after groove N) is the effective road of N grooves."""
+    """The batch's road of N grooves (the longest strip's table, cut after groove N) is the library's
+    effective road (`road.envelope` of `road.rumble`) of N grooves, for the nominal and the extreme cams."""
     p, _ = R.van_tyre()
-    cam = R.NOMINAL.cams(p)
-    dx, n = 0.5e-3, 3000
-    args = (cam["a_e"], cam["b_e"], cam["c_e"], cam["l_s"])
-    long = road.envelope(R.strip_profile(0.015, 4, R.DEFAULT_PERIOD, n, dx), *args)
-    short = road.envelope(R.strip_profile(0.015, 2, R.DEFAULT_PERIOD, n, dx), *args)
-    x_cut = R.groove_centres(2, R.DEFAULT_PERIOD)[-1] + R.DEFAULT_PERIOD / 2
-    sr = R.StripRoad(long.w[None], long.tan_beta[None], long.dwdx[None], np.int32(0), x_cut, long.x0, dx)
     xs = np.linspace(-0.5, 1.6, 4201) + 1.3e-4  # between grid points too, and beyond both ends
-    for a, b in zip(sr(xs), short(xs)):
-        assert np.max(np.abs(np.asarray(a) - np.asarray(b))) < 1e-12
-    assert float(np.min(short.w)) < -0.007  # and the road is not trivially flat (the cams bridge 7.6 of 15 mm)
+    for a in (R.NOMINAL, R.Assumptions(ellips_order=1.8), R.Assumptions(ellips_length=1.6, ellips_shift=0.92)):
+        cam = a.cams(p)
+        long = R.strip_road(0.015, 4, R.DEFAULT_PERIOD, cam)
+        short = R.strip_road(0.015, 2, R.DEFAULT_PERIOD, cam)
+        w, tb, dw = R.shorter_strip(long, 2, R.DEFAULT_PERIOD)
+        cut = road.EffectiveRoad(x0=long.x0, dx=long.dx, w=w, tan_beta=tb, dwdx=dw)
+        for u, v in zip(cut(xs), short(xs)):
+            assert np.max(np.abs(np.asarray(u) - np.asarray(v))) < 1e-12
+        assert float(np.min(short.w)) < -0.003  # not trivially flat (nominal cams: a 7.6 mm dip of 15 mm)
 
 
 # --------------------------------------------------------------------------
-# the van's front corner
+# the van's front corner: dynamics against independent hand calculations
 # --------------------------------------------------------------------------
 
-
-def test_van_front_corner_physics_matches_the_stated_reasoning():
-    q = R.NOMINAL_CORNER
-    p, load = R.van_tyre()
-    assert q.m_body + q.m_unsprung == pytest.approx(1145.0 / 2)  # front axle load over two wheels
-    assert load == pytest.approx(1145.0 / 2 * 9.81)
-    assert 45.0 <= q.m_unsprung <= 60.0  # McPherson corner of a 1.9-3.3 t van
-    assert q.m_unsprung > float(p.m_ring + p.m_tread)
-    # ride frequency: sprung mass on the ride rate (suspension in series with the 190 N/mm tyre)
-    k_t = 190e3
-    k_ride = 1.0 / (1.0 / q.k_susp + 1.0 / k_t)
-    f_ride = math.sqrt(k_ride / q.m_body) / (2 * math.pi)
-    assert f_ride == pytest.approx(1.35, rel=1e-12) and 1.2 <= f_ride <= 1.5
-    assert R.ride_frequency(q) == pytest.approx(f_ride, rel=1e-12)
-    zeta = q.c_susp / (2 * math.sqrt(q.k_susp * q.m_body))
-    assert zeta == pytest.approx(0.30, rel=1e-12) and 0.25 <= zeta <= 0.35
-    assert R.damping_ratio(q) == pytest.approx(zeta, rel=1e-12)
-    # wheel hop of a van front corner: ~10-12 Hz
-    assert 9.0 < R.wheel_hop_frequency(q) < 13.0
-    # the ranges of the variations are those of the reasoning
-    lo, hi = R.VARIATIONS["k_susp"][:2]
-    assert R.ride_frequency(q.replace(k_susp=lo)) == pytest.approx(1.2, rel=1e-12)
-    assert R.ride_frequency(q.replace(k_susp=hi)) == pytest.approx(1.5, rel=1e-12)
-    lo, hi = R.VARIATIONS["c_susp"][:2]
-    assert R.damping_ratio(q.replace(c_susp=lo)) == pytest.approx(0.25, rel=1e-12)
-    assert R.damping_ratio(q.replace(c_susp=hi)) == pytest.approx(0.35, rel=1e-12)
-    assert R.VARIATIONS["m_unsprung"][:2] == (45.0, 60.0)
-    # a variant keeps the wheel load; the nominal cams are the tyre's own
-    v = R.Assumptions(m_unsprung=60.0).corner()
-    assert v.m_body + v.m_unsprung == pytest.approx(572.5) and v.k_susp == q.k_susp
-    cam = R.NOMINAL.cams(p)
-    for k in ("a_e", "b_e", "c_e", "l_s"):
-        assert cam[k] == pytest.approx(float(getattr(p, k)), rel=1e-12)
+G = 9.81
+K_TYRE, C_TYRE = 190e3, 50.0  # N/m, N s/m: seed 002 Table 1 (190 N/mm, 0.05 N s/mm)
 
 
-def test_tyre_split_variant_keeps_the_total_vertical_stiffness():
+def _two_dof_body_mode(q):
+    """The body mode (damped frequency Hz, decay rate 1/s, undamped Hz) of the textbook 2-DOF quarter car:
+    body m_s on k_s, c_s above the unsprung m_u on the tyre k_t, c_t (state-space eigenvalues)."""
+    ms, mu, ks, cs = q.m_body, q.m_unsprung, q.k_susp, q.c_susp
+    M = np.diag([ms, mu])
+    K = np.array([[ks, -ks], [-ks, ks + K_TYRE]])
+    C = np.array([[cs, -cs], [-cs, cs + C_TYRE]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam = np.linalg.eigvals(A)
+    lam = sorted(lam[lam.imag > 0], key=abs)
+    return lam[0].imag / (2 * np.pi), -lam[0].real, abs(lam[0]) / (2 * np.pi), abs(lam[1]) / (2 * np.pi)
+
+
+@pytest.fixture(scope="module")
+def drop():
+    """The corner dropped onto a flat road from the undeflected tyre (tread touching, every spring relaxed,
+    the suspension preloaded by the body's weight), rolling at 1 m/s for 4 s: nominal tyre and the split
+    variant in one vmapped call of the ordinary quarter car."""
+    import jax
+    import jax.numpy as jnp
+    from jaxtyre.models.rigid_ring import TyreState
+    from jaxtyre.rigs import QuarterCar, RigState, Setup, State
+    from jaxtyre.simulate import Solver, make_simulator
+
+    V = 1.0
     p, _ = R.van_tyre()
-    assert R.belt_vertical_frequency(p) == pytest.approx(28.39, abs=0.01)
-    q = R.retune_vertical_split(p, 76.63)
-    assert R.belt_vertical_frequency(q) == pytest.approx(76.63, rel=1e-9)
-    series = lambda t: 1.0 / (1.0 / t.k_z + 1.0 / t.k_vr + 1.0 / t.k_contact)  # noqa: E731
-    assert series(q) == pytest.approx(190e3, rel=1e-9) and series(p) == pytest.approx(190e3, rel=1e-9)
-    # the damping rule reproduces the nominal tyre's own damping when given its own split
-    same = R.retune_vertical_split(p, R.belt_vertical_frequency(p))
-    assert float(same.c_z) == pytest.approx(float(p.c_z), rel=1e-6)
-    assert float(same.c_vr) == pytest.approx(float(p.c_vr), rel=1e-6)
+    variants = (p, R.retune_vertical_split(p, 76.63))
+
+    def undeflected(pp, qc):
+        z = jnp.zeros(())
+        w = V / pp.r_eff
+        y = TyreState(dx=z, vdx=z, z_b=pp.r_free + z, vz_b=z, w_r=w + z, w_b=w + z, phi=z, u=z, v_t=z,
+                      z_t=z, vz_t=z, s=z)
+        zr = pp.r_free + z
+        return State(y, RigState(zr, z, zr, z)), Setup(zr, zr)
+
+    flat = road.EffectiveRoad(x0=-1.0, dx=0.01, w=jnp.zeros(8), tan_beta=jnp.zeros(8), dwdx=jnp.zeros(8))
+    sim = make_simulator(QuarterCar(V, 0.0, 0.0), RRT10, 4.0, 500.0, Solver(dt=1e-4), initial=undeflected)
+    pb = jax.tree_util.tree_map(lambda *xs: jnp.asarray(np.asarray(xs, dtype=float)), *variants)
+    tr = jax.jit(jax.vmap(lambda pp: sim(pp, R.NOMINAL_CORNER, flat)))(pb)
+    assert np.all(np.asarray(tr.ok))
+    return variants, tr
+
+
+def _fit_decay(t, z):
+    """`z(t) = c + A exp(-sigma t) cos(omega t + phi)`: (c, sigma, f = omega / 2 pi, rms residual)."""
+    from scipy.optimize import curve_fit
+
+    f = lambda t, c, A, s, w, ph: c + A * np.exp(-s * t) * np.cos(w * t + ph)  # noqa: E731
+    popt, _ = curve_fit(f, t, z, p0=[z[-1], z[0] - z[-1], 2.0, 2 * np.pi * 1.3, 0.0])
+    return popt[0], popt[2], popt[3] / (2 * np.pi), float(np.std(z - f(t, *popt)))
+
+
+def test_body_bounce_matches_the_two_dof_eigenproblem(drop):
+    """The simulated body's free decay (after the wheel-hop transient) has the frequency and decay rate of
+    the hand-built 2-DOF eigenproblem, and its undamped frequency is the stated van range 1.2-1.5 Hz."""
+    _, tr = drop
+    f_d, sigma, f_n, f_hop = _two_dof_body_mode(R.NOMINAL_CORNER)
+    assert 1.2 <= f_n <= 1.5 and 9.0 < f_hop < 13.0
+    t = np.asarray(tr.t[0])
+    sel = t > 0.3  # wheel hop (~11 Hz, zeta ~0.4) has died out
+    z = np.asarray(tr.z_body[0])[sel]
+    _, s_sim, f_sim, resid = _fit_decay(t[sel], z)
+    assert resid < 1e-6 * np.ptp(z) + 1e-9  # a clean damped sine: one linear mode
+    assert f_sim == pytest.approx(f_d, rel=2e-3)  # measured 8e-5
+    assert s_sim == pytest.approx(sigma, rel=1e-2)  # measured 1e-3
+    # zero crossings of the body about its rest position give the same period
+    zc = z - _fit_decay(t[sel], z)[0]
+    crossings = t[sel][1:][np.diff(np.sign(zc)) != 0]
+    assert len(crossings) >= 6
+    assert 1.0 / (2 * np.mean(np.diff(crossings[:6]))) == pytest.approx(f_d, rel=1e-2)
+
+
+def test_split_variant_settles_at_the_series_spring_deflection(drop):
+    """Both tyre splits carry the corner at the series-spring static deflection, computed by hand from
+    their springs (rim-ring k_z carries body and rim, ring-tread k_vr the ring too, the contact everything),
+    and so within 1.5 % of the seed's single 190 N/mm spring (measured 1.0 and 0.1 %): the split keeps the vertical stiffness."""
+    variants, tr = drop
+    q = R.NOMINAL_CORNER
+    t = np.asarray(tr.t[0])
+    sel = t > 0.3
+    settled = []
+    for k, pp in enumerate(variants):
+        m_ring, m_tread = float(pp.m_ring), float(pp.m_tread)
+        f_rim = (q.m_body + q.m_unsprung - m_ring - m_tread) * G
+        delta = (f_rim / float(pp.k_z) + (f_rim + m_ring * G) / float(pp.k_vr)
+                 + (f_rim + (m_ring + m_tread) * G) / float(pp.k_contact))
+        c, *_ = _fit_decay(t[sel], np.asarray(tr.z_axle[k])[sel])  # the rest height the decay tends to
+        assert -c == pytest.approx(delta, rel=1e-5)
+        assert -c == pytest.approx((q.m_body + q.m_unsprung) * G / K_TYRE, rel=1.5e-2)  # ring, tread: 9.4 kg below
+        settled.append(-c)
+    assert settled[1] != pytest.approx(settled[0], rel=1e-3)  # the two splits are different tyres
 
 
 # --------------------------------------------------------------------------
@@ -208,28 +258,19 @@ def test_deeper_groove_gives_a_larger_response(pair):
 # --------------------------------------------------------------------------
 
 
-def test_experiment_writes_35_predictions(tmp_path):
+def test_experiment_predicts_more_for_deeper_grooves(tmp_path):
+    """The experiment's written predictions at one speed: the peak and rms axle acceleration grow with
+    the depth while the cams still reach deeper (6 -> 8 -> 10 -> 13 mm), and the deep grooves, whose bottom the
+    cams bridge (the effective dip of 13 and 15 mm is the same 7.6 mm), give nearly the same response."""
     assert EXPERIMENTS["rumble-strips"] is R.run
+    cases = [R.Case(d * 1e-3, SPEED, DURATION) for d in R.DEPTHS_MM]
     out = str(tmp_path)
-    s = R.run(out, uncertainty=False, time_scale=0.1)
+    R.run(out, cases=cases, uncertainty=False)
     with open(os.path.join(out, "predictions.csv")) as fh:
-        rows = list(csv.reader(fh))
-    header, body = rows[0], rows[1:]
-    assert header[:4] == ["depth_mm", "speed_kmh", "accel_peak_ms2", "accel_rms_ms2"]
-    assert "accel_peak_flexring_ms2" not in header  # no flexible ring model yet
-    assert len(body) == 35
-    vals = np.array([[float(v) for v in r[:4]] for r in body])
-    assert vals[:, 0] == pytest.approx([c.depth * 1e3 for c in R.CASES], abs=1e-9)
-    assert vals[:, 1].tolist() == [c.speed_kmh for c in R.CASES]
-    assert np.all(np.isfinite(vals)) and np.all(vals[:, 2] > vals[:, 3]) and np.all(vals[:, 3] > 0)
-    with open(os.path.join(out, "summary.json")) as fh:
-        summ = json.load(fh)
-    assert "blind" in summ and "flexring" in summ
-    for k in ("m_unsprung", "ride_frequency_hz", "damping_ratio", "k_susp_N_per_m", "c_susp_Ns_per_m",
-              "period_m", "cam_a_e", "cam_b_e", "cam_c_e", "cam_l_s", "corner_mass_kg"):
-        assert "value" in summ["assumptions"][k]
-    assert summ["batching"]["members"] == 35 and summ["batching"]["all_ok"]
-    for f in ("rumble_strips.png", "rumble_traces.png"):
-        with open(os.path.join(out, f), "rb") as fh:
-            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
-    assert s["wall_s"] > 0
+        rows = list(csv.DictReader(fh))
+    assert [float(r["depth_mm"]) for r in rows] == list(R.DEPTHS_MM)
+    peak = np.array([float(r["accel_peak_ms2"]) for r in rows])
+    rms = np.array([float(r["accel_rms_ms2"]) for r in rows])
+    assert np.all(np.diff(peak[:4]) > 0) and np.all(np.diff(rms[:4]) > 0)  # measured +31, +19, +9 %
+    assert peak[4] == pytest.approx(peak[3], rel=0.1) and rms[4] == pytest.approx(rms[3], rel=0.1)
+    assert peak[3] > peak[0] and rms[3] > rms[0]

@@ -45,21 +45,24 @@ acceleration, kinematic (gravity removed), sampled at 2 kHz, unfiltered.
 
 ## Batching: every case and every assumption set in ONE vmapped call
 
-`make_simulator` closes over its rig, and a rig's speed and start position are fields of
-the rig, so one compiled simulator cannot serve 35 speeds directly. Here the rig
-([`CaseQuarterCar`][], the equations of `rigs.QuarterCar`) takes speed and start position
-from the per-case parameter object ([`CaseCorner`][], the quarter car's four values plus
-`speed`, `x_start`), which is vmapped like any parameter set. The road
-([`StripRoad`][]) is one table per (assumption set, depth) on a common grid, shared (not
-batched) by all members; each member carries its table row and the x where its strip is
-cut off (the middle of the land after its $N$-th groove: the effective road of $N$
-grooves equals the $N_\mathrm{max}$ table cut there, because the cam over one groove rests
-on that groove's own edges and the next groove's influence starts more than $p - w - l_s$
-= 89 mm later; a test checks it against the direct envelope). Every member integrates the
-common duration 3 s on the same time grid; the result of case $k$ up to its own $T_k$ is,
-by causality, that of a run of duration $T_k$ (only its window is evaluated). The nominal
-set and the 17 one-at-a-time variations (below) are 18 x 35 = 630 members of one call
-(the tyre parameters are per member too: one variation changes the tyre).
+The rig is the ordinary `rigs.QuarterCar` and the simulator the ordinary
+`simulate.make_simulator` ([`batch_simulator`][]): its `run(p, qc, road, rig_data)` takes
+the rig (speed, start position), the quarter car, the tyre and the road as traced leaves,
+so one compilation is vmapped over every member. The road of each member is the
+library's: `road.rumble` ([`strip_profile`][], first leading edge at x = 0) through
+`road.envelope` ([`strip_road`][]), an `EffectiveRoad`. To build 55 envelopes rather than
+372 (one per set, depth and groove count), each (assumption set, depth) gets the envelope
+of its longest strip, and a member with $N$ grooves takes that table cut off after the
+middle of the land after its $N$-th groove ([`shorter_strip`][]): it equals the envelope
+of $N$ grooves, because the cam over one groove rests on that groove's own edges and the
+next groove's influence starts more than $p - w - l_s$ = 89 mm later (a test checks it
+against the direct envelope). The members' tables are stacked, zero-padded to one grid
+(630 x 52311 samples each of $w$, $\tan\beta$, $\mathrm{d}w/\mathrm{d}x$). Every member
+integrates the common duration 3 s on the same time grid; the result of case $k$ up to its
+own $T_k$ is, by causality, that of a run of duration $T_k$ (only its window is
+evaluated). The nominal set and the 17 one-at-a-time variations (below) are 18 x 35 = 630
+members of one call (the tyre parameters are per member too: one variation changes the
+tyre).
 
 ## Uncertainty
 
@@ -85,16 +88,14 @@ import os
 import time
 from typing import NamedTuple, Sequence
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..models.rigid_ring import RRT10, G, RimMotion, static_state, tyre_rhs
+from ..models.rigid_ring import RRT10, G
 from ..params import QuarterCarParams
-from ..rigs import QuarterCar, RigState, State
-from ..road import DEFAULT_DX, Profile, envelope, groove_height, groove_radius
-from ..road.grid import locate
+from ..rigs import QuarterCar
+from ..road import DEFAULT_DX, EffectiveRoad, Profile, envelope, groove_radius, rumble
 from ..scenario import QUIET_MARGIN, STABLE_LAMBDA_DT, fastest_rate
 from ..simulate import DEFAULT_DT, DEFAULT_SAMPLE_RATE, Solver, make_simulator
 from ..tyres import FREY, REFERENCE_LOADS, TNO, VAN, contact_penalty, series, solve_vertical_split, tyre, vertical_modes
@@ -341,15 +342,48 @@ def groove_centres(n: int, period: float, width: float = GROOVE_WIDTH) -> np.nda
     return width / 2.0 + period * np.arange(n)
 
 
-def strip_profile(depth: float, n_grooves: int, period: float, n_samples: int, dx: float = DEFAULT_DX,
-                  width: float = GROOVE_WIDTH, x0: float = -X_LEAD) -> Profile:
-    """n milled grooves (circular segments, `road.groove_height`) on the grid x0 + i dx, flat elsewhere."""
-    x = x0 + dx * np.arange(n_samples)
-    z = np.zeros(n_samples)
-    for c in groove_centres(n_grooves, period, width):
-        near = np.abs(x - c) <= width / 2 + dx
-        z[near] = np.minimum(z[near], groove_height(x[near] - c, depth, width))
-    return Profile(x0, dx, z, 0.0)
+def strip_centre(n: int, period: float, width: float = GROOVE_WIDTH) -> float:
+    """Centre (m) of a strip of n grooves whose first leading edge is at x = 0 (`road.rumble`'s x_ref)."""
+    return width / 2.0 + period * (n - 1) / 2.0
+
+
+def strip_profile(depth: float, n_grooves: int, period: float, dx: float = DEFAULT_DX,
+                  width: float = GROOVE_WIDTH) -> Profile:
+    """The milled strip, `road.rumble`, placed with its first leading edge at x = 0, flat `X_LEAD` either side."""
+    return rumble(depth=depth, width=width, period=period, count=n_grooves,
+                  x_ref=strip_centre(n_grooves, period, width), dx=dx, margin=X_LEAD)
+
+
+def strip_road(depth: float, n_grooves: int, period: float, cam: dict, dx: float = DEFAULT_DX,
+               profile: Profile | None = None) -> EffectiveRoad:
+    """The two-cam effective road (`road.envelope`) of `strip_profile`; `cam`: a_e, b_e, c_e, l_s (m, -).
+    `profile`: that strip's `strip_profile` if already built (it does not depend on the cams)."""
+    prof = strip_profile(depth, n_grooves, period, dx) if profile is None else profile
+    return envelope(prof, cam["a_e"], cam["b_e"], cam["c_e"], cam["l_s"])
+
+
+def shorter_strip(eff: EffectiveRoad, n_grooves: int, period: float, n_samples: int | None = None) -> np.ndarray:
+    """`(w, tan_beta, dwdx)` (a (3, n_samples) array) of the first `n_grooves` of the strip whose effective
+    road is `eff`, on `eff`'s grid extended (flat) to `n_samples`: `eff`'s tables, zero beyond the middle
+    of the land after groove n (`x_cut`).
+
+    Equal to `strip_road(..., n_grooves, ...)` (the test checks it to 1e-12): up to `x_cut` each cam rests
+    on the same lands whether groove n+1 exists or not (the next groove starts (p - w)/2 = 72.5 mm after
+    `x_cut`, beyond the front cam's l_s/2 = 28 mm), and from the middle of the land on both cams sit on
+    flat road, where the effective road is exactly 0. One envelope per (set, depth) instead of one per
+    case: 55 instead of 372.
+    """
+    tabs = np.stack([np.asarray(eff.w), np.asarray(eff.tan_beta), np.asarray(eff.dwdx)])
+    out = np.zeros((3, eff.n if n_samples is None else n_samples))
+    i = _strip_end(eff, n_grooves, period)
+    out[:, :i] = tabs[:, :i]
+    return out
+
+
+def _strip_end(eff: EffectiveRoad, n_grooves: int, period: float) -> int:
+    """Number of grid points of `eff` at or before `x_cut`, the middle of the land after groove n."""
+    x_cut = float(groove_centres(n_grooves, period)[-1] + period / 2.0)
+    return int(np.searchsorted(np.asarray(eff.x), x_cut, side="right"))
 
 
 class Crossing(NamedTuple):
@@ -380,92 +414,23 @@ def crossing(case: Case, a: Assumptions, l_s: float, l_s_nominal: float) -> Cros
 # --------------------------------------------------------------------------
 
 
-class CaseCorner(eqx.Module):
-    """A quarter car (the four `QuarterCarParams` values) and its motion: vmapped per case."""
-
-    m_body: float  # kg
-    k_susp: float  # N/m
-    c_susp: float  # N s/m
-    m_unsprung: float  # kg
-    speed: float  # m/s
-    x_start: float  # m, rim x at t = 0
-
-
-class CaseSetup(NamedTuple):
-    z_axle0: jnp.ndarray
-    z_body0: jnp.ndarray
-    speed: jnp.ndarray
-    x_start: jnp.ndarray
-
-
-class CaseQuarterCar(eqx.Module):
-    """`rigs.QuarterCar` with its speed and start position read from the parameters (a `CaseCorner`).
-
-    Same equations (the tests check it against `rigs.QuarterCar` run by run), so that one
-    compiled simulator serves every speed under `jax.vmap`.
-    """
-
-    name: str = eqx.field(static=True, default="quarter-car")
-
-    def initial(self, p, cc: CaseCorner):
-        fz0 = (cc.m_body + QuarterCar.rim_mass(p, cc)) * G
-        y, z_r = static_state(p, fz0, cc.speed, 0.0)
-        zero = jnp.zeros_like(z_r)
-        return State(y, RigState(z_r, zero, z_r + 0.0, zero)), CaseSetup(z_r, z_r + 0.0, cc.speed + zero,
-                                                                         cc.x_start + zero)
-
-    def rim(self, t, state: State, setup: CaseSetup) -> RimMotion:
-        r = state.rig
-        return RimMotion(setup.x_start + setup.speed * t, setup.speed + jnp.zeros_like(r.z_r), r.z_r, r.vz_r)
-
-    def rhs(self, t, state: State, p, cfg, road, setup: CaseSetup, cc: CaseCorner):
-        dy, f = tyre_rhs(p, cfg, state.tyre, self.rim(t, state, setup), road)
-        r = state.rig
-        rel = (r.z_r - setup.z_axle0) - (r.z_s - setup.z_body0)
-        fs = cc.m_body * G + cc.k_susp * rel + cc.c_susp * (r.vz_r - r.vz_s)
-        m_r = QuarterCar.rim_mass(p, cc)
-        return State(dy, RigState(r.vz_r, (f.fz_rim - fs) / m_r - G, r.vz_s, fs / cc.m_body - G)), f
-
-
-class StripRoad(eqx.Module):
-    """Effective road from one row of stacked tables, cut off (flat, 0) beyond `x_cut`.
-
-    `w`, `tan_beta`, `dwdx`: (rows, n) tables on the grid x0 + i dx (rows: assumption set x depth),
-    as `EffectiveRoad` (end values held, dwdx 0 outside); `row` and `x_cut` are per member.
-    """
-
-    w: jnp.ndarray
-    tan_beta: jnp.ndarray
-    dwdx: jnp.ndarray
-    row: jnp.ndarray
-    x_cut: jnp.ndarray
-    x0: float = eqx.field(static=True)
-    dx: float = eqx.field(static=True)
-
-    def __call__(self, x):
-        n = self.w.shape[-1]
-        s = (x - self.x0) / self.dx
-        i, t = locate(s, n)
-        on = x <= self.x_cut
-
-        def lerp(a):
-            return (1.0 - t) * a[self.row, i] + t * a[self.row, i + 1]
-
-        inside = on & (s >= 0.0) & (s <= n - 1)
-        return (jnp.where(on, lerp(self.w), 0.0), jnp.where(on, lerp(self.tan_beta), 0.0),
-                jnp.where(inside, lerp(self.dwdx), 0.0))
-
-
 @functools.lru_cache(maxsize=8)
 def batch_simulator(duration: float, sample_rate: float, dt: float, t_start: float, x0: float, dx: float):
-    """Jitted `f(p, (w, tan_beta, dwdx), corners, rows, x_cuts) -> (az_axle, Fz_road, ok)`, vmapped over members."""
-    sim = make_simulator(CaseQuarterCar(), RRT10, duration, sample_rate, Solver(dt=dt), t_start=t_start)
+    """Jitted `f(p, qc, w, tan_beta, dwdx, rig) -> (az_axle, Fz_road, ok)`, vmapped over members.
 
-    def member(p, tables, cc, row, x_cut):
-        tr = sim(p, cc, StripRoad(tables[0], tables[1], tables[2], row, x_cut, x0, dx))
+    One `simulate.make_simulator` on the ordinary `rigs.QuarterCar`: each member's speed, start position
+    (`rig`: a `QuarterCar` of arrays), quarter car (`QuarterCarParams`), tyre (`TyreParams`) and effective
+    road (an `EffectiveRoad` on the grid `x0 + i dx`) are traced leaves, so one compilation serves every
+    member. The road tables `w, tan_beta, dwdx` are (members, n): member m's road is row m.
+    """
+    template = QuarterCar(speed=1.0, load=0.0, x_start=0.0)  # its leaves are replaced by each member's
+    sim = make_simulator(template, RRT10, duration, sample_rate, Solver(dt=dt), t_start=t_start)
+
+    def member(p, qc, w, tan_beta, dwdx, rig):
+        tr = sim(p, qc, EffectiveRoad(x0=x0, dx=dx, w=w, tan_beta=tan_beta, dwdx=dwdx), rig)
         return tr.az_axle, tr.Fz_road, tr.ok
 
-    return jax.jit(jax.vmap(member, in_axes=(0, None, 0, 0, 0)))
+    return jax.jit(jax.vmap(member))
 
 
 def van_tyre():
@@ -513,37 +478,53 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
         ri = road_keys.index(a.road_key())
         for ci, c in enumerate(cases):
             cr = crossing(c, a, l_s, ls_nom)
-            members.append((si, ci, ri * len(depths) + depths.index(c.depth), cr))
+            members.append((si, ci, ri, cr))
             n_max[ri] = max(n_max.get(ri, 1), cr.n_grooves)
-    x_end = max(groove_centres(n_max[ri], road_keys[ri][0])[-1] for ri in n_max) + GROOVE_WIDTH / 2 + 0.1
-    n_samples = int(math.ceil((x_end - x0) / dx)) + 1
     t0 = time.perf_counter()
-    tabs = []
+    longest = {}  # (road, depth) -> the effective road of the road's longest strip
+    profiles = {}  # (period, depth, grooves) -> its profile: the cam variants share one
     for ri, key in enumerate(road_keys):
         a = next(s for s in sets if s.road_key() == key)
-        cam = a.cams(p)
         for d in depths:
-            eff = envelope(strip_profile(d, n_max[ri], a.period, n_samples, dx, x0=x0),
-                           cam["a_e"], cam["b_e"], cam["c_e"], cam["l_s"])
-            tabs.append((np.asarray(eff.w), np.asarray(eff.tan_beta), np.asarray(eff.dwdx)))
-    tables = tuple(jnp.asarray(np.stack([t[k] for t in tabs])) for k in range(3))
+            pk = (a.period, d, n_max[ri])
+            if pk not in profiles:
+                profiles[pk] = strip_profile(d, n_max[ri], a.period, dx)
+            longest[ri, d] = strip_road(d, n_max[ri], a.period, a.cams(p), dx, profile=profiles[pk])
+    n_samples = max(e.n for e in longest.values())
+    for e in longest.values():  # every grid starts at -X_LEAD (to rounding): one table shape, one x0
+        assert abs(e.x0 - x0) < 1e-9 * dx and e.dx == dx
+    # every member's own strip (`shorter_strip`, done for all members at once)
+    keys = list(longest)
+    grid = x0 + dx * np.arange(n_samples)
+    longest_tabs = np.zeros((3, len(keys), n_samples))
+    for k, key in enumerate(keys):
+        e = longest[key]
+        longest_tabs[:, k, :e.n] = np.stack([np.asarray(e.w), np.asarray(e.tan_beta), np.asarray(e.dwdx)])
+    rows = np.asarray([keys.index((ri, cases[ci].depth)) for si, ci, ri, _ in members], dtype=np.int32)
+    ends = np.asarray([np.searchsorted(grid, cr.x_cut, side="right") for *_, cr in members], dtype=np.int32)
+    tables = np.zeros((3, len(members), n_samples))
+    for m, (r, i) in enumerate(zip(rows, ends)):
+        tables[:, m, :i] = longest_tabs[:, r, :i]
+    tables = tuple(jnp.asarray(t) for t in tables)
+    del longest_tabs
     t_env = time.perf_counter() - t0
 
-    corners = [sets[si].corner() for si, _, _, _ in members]
-    pb = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, dtype=float), *[tyres_[si] for si, *_ in members])
-    cc = CaseCorner(
-        m_body=jnp.asarray([q.m_body for q in corners]), k_susp=jnp.asarray([q.k_susp for q in corners]),
-        c_susp=jnp.asarray([q.c_susp for q in corners]), m_unsprung=jnp.asarray([q.m_unsprung for q in corners]),
-        speed=jnp.asarray([cases[ci].speed for _, ci, _, _ in members]),
-        x_start=jnp.asarray([cr.x_start for *_, cr in members]))
-    rows = jnp.asarray([r for _, _, r, _ in members], dtype=jnp.int32)
-    x_cuts = jnp.asarray([cr.x_cut for *_, cr in members])
+    def stack(trees):
+        return jax.tree_util.tree_map(lambda *xs: jnp.asarray(np.asarray(xs, dtype=float)), *trees)
+
+    pb = stack([tyres_[si] for si, *_ in members])
+    qcs = [sets[si].corner() for si, *_ in members]
+    qc = stack(qcs)
+    rig = QuarterCar(speed=jnp.asarray([cases[ci].speed for _, ci, _, _ in members]),
+                     load=jnp.asarray([(q.m_body + q.m_unsprung) * G for q in qcs]),
+                     x_start=jnp.asarray([cr.x_start for *_, cr in members]),
+                     z_road0=jnp.zeros(len(members)))
     t_start = T_CONTACT - QUIET_MARGIN
     f = batch_simulator(float(duration), float(sample_rate), float(dt), float(t_start), x0, dx)
     t1 = time.perf_counter()
-    compiled = f.lower(pb, tables, cc, rows, x_cuts).compile()
+    compiled = f.lower(pb, qc, *tables, rig).compile()
     t2 = time.perf_counter()
-    az, fz_road, ok = jax.block_until_ready(compiled(pb, tables, cc, rows, x_cuts))
+    az, fz_road, ok = jax.block_until_ready(compiled(pb, qc, *tables, rig))
     t3 = time.perf_counter()
     az, fz_road, ok = np.asarray(az), np.asarray(fz_road), np.asarray(ok)
     ts = np.linspace(0.0, duration, az.shape[1])
@@ -563,7 +544,8 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
         "fz_road": fz_road.reshape(S, C, -1), "ok": ok.reshape(S, C),
         "crossings": [[members[si * C + ci][3] for ci in range(C)] for si in range(S)],
         "peak": peak, "rms": rms, "airborne_s": lift,
-        "members": len(members), "road_tables": tables[0].shape, "n_road_sets": len(road_keys),
+        "members": len(members), "road_tables": tuple(tables[0].shape), "n_envelopes": len(longest),
+        "n_road_sets": len(road_keys),
         "envelope_s": t_env, "compile_s": t2 - t1, "run_s": t3 - t2,
     }
 
@@ -720,10 +702,12 @@ def run(out_dir: str, cases: Sequence[Case] = CASES, uncertainty: bool = True, t
                      "rms": "sqrt(mean az_axle^2) over the window"},
         "durations_s": {"10-30 km/h": 3.0, "30-50 km/h": 2.0, "50-70 km/h": 1.5, ">70 km/h": 1.2,
                         "time_scale": time_scale},
-        "batching": {"method": "one jax.vmap call over (assumption set x case): rig speed and start position are "
-                               "per-member parameters (CaseQuarterCar), road tables stacked per (set, depth) on a "
-                               "common grid, per-member row and strip cut-off; common duration "
+        "batching": {"method": "one jax.vmap call over (assumption set x case) of simulate.make_simulator on "
+                               "rigs.QuarterCar: rig speed and start position, quarter car, tyre and the "
+                               "EffectiveRoad (road.envelope of road.rumble, the set's longest strip cut after "
+                               "the case's grooves) are per-member leaves; common duration "
                                f"{res['duration']:g} s, each case evaluated over its own window",
+                     "envelopes": res["n_envelopes"],
                      "members": res["members"], "assumption_sets": len(res["sets"]), "cases": len(cs),
                      "road_tables": list(res["road_tables"]), "envelope_s": res["envelope_s"],
                      "compile_s": res["compile_s"], "run_s": res["run_s"], "all_ok": bool(res["ok"].all())},
