@@ -21,7 +21,7 @@ import os
 import sys
 
 import jaxtyre  # noqa: F401
-from jaxtyre.flexring_scenario import simulate_flex
+from jaxtyre.scenario import simulate
 from jaxtyre.scenario import Scenario
 
 SPEEDS_KMH = (10.0, 20.0, 40.0)
@@ -43,7 +43,7 @@ def command(speed: float, load: float) -> str:
 def make_one(speed: float, load: float) -> dict:
     scn = Scenario(model="flexring", tyre="frey_ps2", rig="fixed-axle", road="cleat", speed_kmh=speed,
                    load=load, duration=0.5, segments=100, blocks=5)
-    cols, summary, _ = simulate_flex(scn)
+    cols, summary, _ = simulate(scn)  # the same path as `jaxtyre simulate`
     if not summary["ok"]:
         raise RuntimeError(f"flexring run at {speed} km/h, {load} N failed")
     buf = io.StringIO()

@@ -2,7 +2,7 @@ r"""The seed paper's Fig. 7 analogue: quarter car with the fitted RRT10 and RRT8
 
 The seed put RRT10, RRT8 and FTire on a quarter car and drove over the 9.5 x 19 mm cleat
 (an obstacle shorter than the contact patch) and a 102 x 305 mm sinusoidal (1 - cos) bump
-(longer than it). Here the reference is the flexible ring (`simulate_flex`, frey_ps2,
+(longer than it). Here the reference is the flexible ring (`scenario.simulate`, frey_ps2,
 100 segments x 5 blocks) on the same quarter car, and RRT10 / RRT8 carry the couplings
 that `jaxtyre experiment paper-fit` identified against the flexible ring's fixed-axle
 cleat tests: a *prediction* on another rig (and, for the bump, another obstacle).
@@ -176,9 +176,9 @@ def simulate_rigid(s: Settings, obstacle: str, model: str, couplings: Optional[d
 
 
 def simulate_reference(s: Settings, obstacle: str) -> tuple[dict, dict]:
-    from ..flexring_scenario import simulate_flex
+    from ..scenario import simulate
 
-    cols, summary, _ = simulate_flex(scenario(s, obstacle, "flexring"))
+    cols, summary, _ = simulate(scenario(s, obstacle, "flexring"))
     return cols, {"ok": summary["ok"], "dt_s": summary["solver"]["dt_s"], "segments": summary["segments"],
                   "blocks_per_segment": summary["blocks_per_segment"], "run_s": summary["run_s"],
                   "compile_s": summary["compile_s"]}
