@@ -103,6 +103,14 @@ def _traced_start(p, road, rig, guess):
     return q0, converged
 
 
+def steady_start(p, road, rig, guess):
+    """`(q0, qd0, converged)`: the steady-rolling shape and velocities for traced `p` and `rig`."""
+    from ..flexring_sim import rolling_start
+
+    q0, converged = _traced_start(p, road, rig, guess)
+    return q0, rolling_start(p, q0, rig.speed, rig.speed / p.r_belt), converged
+
+
 class FlexRingModel(AbstractTyreModel):
     """The flexible ring (FTire-like): belt nodes on radial/tangential sidewalls, tread blocks."""
 
@@ -127,10 +135,8 @@ class FlexRingModel(AbstractTyreModel):
         return contact_road(profile, pitch)
 
     def start(self, b: Built, params, rig):
-        from ..flexring_sim import rolling_start
-
-        q0, _ = _traced_start(params, b.road, rig, b.extra.q0)
-        return q0, rolling_start(params, q0, rig.speed, rig.speed / params.r_belt)
+        q0, qd0, _ = steady_start(params, b.road, rig, b.extra.q0)
+        return q0, qd0
 
     def stable_step(self, scn, params, rig, road) -> float:
         """`STEP_SAFETY` of the velocity Verlet limit at the static state on `rig`, dividing the
@@ -195,10 +201,7 @@ class FlexRingModel(AbstractTyreModel):
 
         def solve(params, rig_, road, start: FlexStart):
             """(Trace, belt coordinates q at each sample)."""
-            from ..flexring_sim import rolling_start
-
-            q0, converged = _traced_start(params, road, rig_, start.q0)
-            qd0 = rolling_start(params, q0, rig_.speed, rig_.speed / params.r_belt)
+            q0, qd0, converged = steady_start(params, road, rig_, start.q0)
             outs, qs = sim(params, road, q0, qd0, rig_)
             tr = to_trace(outs, ts, q0)
             return tr._replace(ok=tr.ok & converged), qs
