@@ -147,3 +147,20 @@ def test_every_registered_model_is_named_and_implements_the_interface():
         m = make()
         assert isinstance(m, jt.AbstractTyreModel) and m.name == name
         assert set(m.default_free()) <= set(m.param_names())
+
+
+def test_speed_sweep_over_a_road_file(tmp_path):
+    """A road file starts under the wheel at its first x, so faster runs reach its bump sooner: the
+    lead-in the solve skips must be flat for the fastest speed of the range (here the bump is
+    reached only at 40 km/h within the run; a skip sized for 10 km/h would miss it)."""
+    x = np.arange(-1.0, 8.0, 0.0005)
+    z = np.where(np.abs(x - 1.0) < 0.02, 0.01, 0.0)
+    road = tmp_path / "bump.csv"
+    np.savetxt(road, np.column_stack([x, z]), delimiter=",", header="x_m,z_m", comments="")
+    scn = jt.Scenario(road=str(road), duration=0.6, sample_rate=1000.0, speed_kmh=10.0)
+    b = jt.build(scn)
+    swept = jax.vmap(lambda v: b(speed_kmh=v).Fz)(jnp.array([10.0, 40.0]))
+    sep = jt.build(dataclasses.replace(scn, speed_kmh=40.0))().Fz
+    assert float(sep.max()) > 1.2 * 5778.0  # the bump is met at 40 km/h
+    assert rel(swept[1], sep) < 1e-6
+    assert float(swept[0].max()) == pytest.approx(5778.0, rel=1e-9)  # not at 10 km/h
