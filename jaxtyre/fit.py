@@ -330,8 +330,8 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
         if m.load is not None:
             own["load"] = m.load
         scn = test_scenario(b.scenario, m.t, own, f"measurements[{i}] ({m.name})")
-        cams = tuple(n for n in (free or ()) if n not in dict.fromkeys(b.model.param_names()))
-        same = scn == b.scenario and not cams
+        unknown_to_b = set(free or ()) - set(b.model.param_names())  # e.g. cams b was built without
+        same = scn == b.scenario and not unknown_to_b
         bm = b if same else build_for_fit(scn, tuple(free) if free is not None else b.model.default_free(), bounds)
         tests.append(build_test(m.name, bm, m.t, m.Fx, m.Fz))
     free = tuple(b.model.default_free() if free is None else free)

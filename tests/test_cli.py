@@ -9,19 +9,16 @@ the installed console script to prove the exit status reaches the shell.
 from __future__ import annotations
 
 import csv
-import io
 import json
 import os
 import subprocess
 import sys
-from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
-from jaxtyre.cli import main
 from jaxtyre.simulate import DEFAULT_DT
 
 # Start JAX's backend now, outside any captured stream: a backend's one-time start-up
@@ -39,15 +36,7 @@ QC_COLUMNS = ["z_axle_m", "az_axle_ms2", "z_body_m", "az_body_ms2"]
 # --------------------------------------------------------------------------
 
 
-def cli(*args) -> tuple[int, str, str]:
-    """Run `jaxtyre ARGS` in-process; (exit status, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in args])
-        except SystemExit as e:  # argparse errors
-            rc = e.code
-    return rc, out.getvalue(), err.getvalue()
+from helpers import cli  # noqa: E402  (shared: tests/helpers.py)
 
 
 def read_trace(folder) -> tuple[list[str], dict[str, np.ndarray]]:

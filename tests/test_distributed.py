@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from jaxtyre import distributed
-from jaxtyre.scenario import Scenario, simulate
+from helpers import synthetic_rrt7_test
 
 FIT = ["--model", "rrt7", "--free", "k_x,k_vr,c_z", "--population", "8", "--generations", "3",
        "--refine-steps", "1", "--refine-patience", "0", "--duration", "0.2", "--t-obstacle", "0.1",
@@ -44,15 +44,9 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     d = tmp_path_factory.mktemp("dist")
-    alt = d / "alt.toml"
-    alt.write_text("k_x = 2.0e6\nk_vr = 8.0e5\nc_z = 400.0\n")
-    cols, _, _ = simulate(Scenario(model="rrt7", duration=0.2, t_obstacle=0.1, sample_rate=1000.0,
-                                   params_file=str(alt)))
-    meas = d / "measured.csv"
-    np.savetxt(meas, np.column_stack([cols["t_s"], cols["Fx_N"], cols["Fz_N"]]), delimiter=",",
-               header="t_s,Fx_N,Fz_N", comments="")
+    meas = synthetic_rrt7_test(d)
     clean = {k: v for k, v in os.environ.items() if not k.startswith(("JAXTYRE_", "SLURM_"))}
-    return {"dir": d, "measured": str(meas), "env": dict(clean, JAXTYRE_CACHE_DIR=str(d / "xla"))}
+    return {"dir": d, "measured": meas, "env": dict(clean, JAXTYRE_CACHE_DIR=str(d / "xla"))}
 
 
 def _cmd(env, out, *extra):

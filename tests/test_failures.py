@@ -10,16 +10,14 @@ run in-process, as in `test_cli.py`.
 
 from __future__ import annotations
 
-import io
 import json
 import math
-from contextlib import redirect_stderr, redirect_stdout
 
 import jax
 import numpy as np
 import pytest
 
-from jaxtyre.cli import EXIT_SIMULATION_FAILED, main
+from jaxtyre.cli import EXIT_SIMULATION_FAILED
 from jaxtyre.failure import SimulationFailed, check_trace, describe_failure
 from jaxtyre.simulate import MAX_FORCE
 
@@ -28,14 +26,7 @@ jax.devices()  # start the backend outside the captured streams (see test_cli.py
 SHORT = ("--duration", "0.3", "--sample-rate", "1000")  # the cleat at 0.15 s
 
 
-def cli(*args) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in args])
-        except SystemExit as e:
-            rc = e.code
-    return rc, out.getvalue(), err.getvalue()
+from helpers import cli  # noqa: E402  (shared: tests/helpers.py)
 
 
 def assert_failed(rc, stdout, stderr, out, words) -> str:

@@ -19,7 +19,7 @@ import pytest
 
 from jaxtyre.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_OUTPUT_FAILED, main
 from jaxtyre.io.results import FolderLock
-from jaxtyre.scenario import Scenario, simulate
+from helpers import synthetic_rrt7_test
 
 GENERATIONS = 6
 FIT = ["--model", "rrt7", "--free", "k_x,k_vr,c_z", "--population", "8", "--generations", str(GENERATIONS),
@@ -34,14 +34,7 @@ def env(tmp_path_factory):
     d = tmp_path_factory.mktemp("faults")
     cache = d / "xla"
     cache.mkdir()
-    alt = d / "alt.toml"
-    alt.write_text("k_x = 2.0e6\nk_vr = 8.0e5\nc_z = 400.0\n")
-    cols, _, _ = simulate(Scenario(model="rrt7", duration=0.2, t_obstacle=0.1, sample_rate=1000.0,
-                                   params_file=str(alt)))
-    meas = d / "measured.csv"
-    np.savetxt(meas, np.column_stack([cols["t_s"], cols["Fx_N"], cols["Fz_N"]]), delimiter=",",
-               header="t_s,Fx_N,Fz_N", comments="")
-    return {"dir": d, "measured": str(meas), "env": dict(os.environ, JAXTYRE_CACHE_DIR=str(cache))}
+    return {"dir": d, "measured": synthetic_rrt7_test(d), "env": dict(os.environ, JAXTYRE_CACHE_DIR=str(cache))}
 
 
 def _fit_cmd(env, out, *extra):

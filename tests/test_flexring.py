@@ -226,7 +226,8 @@ def test_simulate_command_writes_the_flexring_outputs(tmp_path):
     import json
     import os
 
-    from test_cli import PNG_SIGNATURE, cli, read_trace
+    from helpers import cli
+    from test_cli import PNG_SIGNATURE, read_trace
 
     out = tmp_path / "flex"
     rc, stdout, err = cli("simulate", "--model", "flexring", "--duration", "0.3", "--t-obstacle", "0.15",
@@ -252,7 +253,7 @@ def test_simulate_command_writes_the_flexring_outputs(tmp_path):
     (("--params", "x.toml"), "--params"),
 ])
 def test_simulate_flexring_bad_input(tmp_path, args, needle):
-    from test_cli import cli
+    from helpers import cli
 
     out = tmp_path / "bad"
     rc, _, err = cli("simulate", "--model", "flexring", *args, "--out", out)

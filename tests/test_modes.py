@@ -7,10 +7,8 @@ against the MF-Swift property file's FREQ_LONG / FREQ_WINDUP.
 
 from __future__ import annotations
 
-import io
 import json
 import math
-from contextlib import redirect_stderr, redirect_stdout
 
 import jax
 import numpy as np
@@ -18,7 +16,6 @@ import pytest
 import scipy.linalg
 
 import jaxtyre  # noqa: F401  (float64)
-from jaxtyre.cli import main
 from jaxtyre.models.rigid_ring import MODELS
 from jaxtyre.models.rigid_ring_modes import DAMPERS, find, modes
 from jaxtyre.tyres import TYRE_NAMES, tyre
@@ -34,14 +31,7 @@ LOADS = {"frey_ps2": 5778.0, "tno_205_60r15": 4000.0, "van_225_70r15c": 5616.0}
 BELT_X, BELT_Z, WINDUP = "belt fore-aft (ring x)", "belt vertical (ring z)", "belt windup (ring rotation)"
 
 
-def cli(*args):
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            rc = main([str(a) for a in args])
-        except SystemExit as e:
-            rc = e.code
-    return rc, out.getvalue(), err.getvalue()
+from helpers import cli  # noqa: E402  (shared: tests/helpers.py)
 
 
 def rel(a, b):
