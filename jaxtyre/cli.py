@@ -294,7 +294,8 @@ def _write_fit(a, r, t0) -> None:
     s = r["summary"]
     with _writing(out, FIT_FILES):
         write_params_file(os.path.join(out, "fitted.toml"), r["params"], None,
-                          f"jaxtyre fit: {a.model} on {', '.join(a.measured)}; loss {s['loss_final']:.6g}")
+                          f"jaxtyre fit: {a.model} on {', '.join(a.measured)}; loss {s['loss_final']:.6g}",
+                          geometry=r.get("geometry") or None)
         rows = {"phase": [], "step": [], "best_loss": [], "mean_loss": [], "diverged": [], "wall_s": []}
         for g, best, mean, div, wall in r["history"]:
             for k, v in zip(rows, (0, g, best, mean, div, wall)):

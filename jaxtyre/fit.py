@@ -29,6 +29,7 @@ from .identify import (DEFAULT_FREE, Space, build_test, make_objective, member, 
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
+from .models.rigid_ring_ratios import RATIO_NAMES, tyre_ratios
 from .scenario import Scenario, build
 
 
@@ -119,25 +120,34 @@ def test_scenario(base: Scenario, t, own: dict, where: str) -> Scenario:
 
 
 def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
-    """`build(scn)`, with the cams rebuilt inside the solve when `free` names any of them.
+    """`build(scn)`, with the cams rebuilt inside the solve when `free` names any of them
+    (the lengths `a_e`, `b_e`, `c_e`, `l_s` or the dimensionless `ellips_*`, `q_ra*` of
+    `models.rigid_ring_ratios`).
 
-    Their bounds come from `bounds` or `rigid_ring_geometry.default_bounds`, and the search
-    space takes the same ones (the geometry window is sized for the largest cams they allow).
+    Their bounds come from `bounds` or the defaults (`rigid_ring_geometry.default_bounds`,
+    `rigid_ring_ratios.default_bounds`), and the search space takes the same ones (the
+    geometry window is sized for the largest cams they allow).
     """
     from .model import get_model
     from .models.rigid_ring_geometry import GEOMETRY_NAMES
+    from .models.rigid_ring_ratios import RATIO_NAMES
 
-    cams = [n for n in free if n in GEOMETRY_NAMES]
+    cams = [n for n in free if n in GEOMETRY_NAMES + RATIO_NAMES]
     if not cams:
         return build(scn)
     model = get_model(scn.model)
     if not hasattr(model, "with_geometry"):
         raise ValueError(f"free = {cams[0]!r}: model {scn.model} has no enveloping cams")
     from .models.rigid_ring_geometry import default_bounds as cam_bounds
+    from .models.rigid_ring_ratios import default_bounds as ratio_bounds
+    from .models.rigid_ring_ratios import tyre_ratios
     from .scenario import load_tyre
 
     p, _ = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
-    return model.build(scn, geometry={n: (bounds or {}).get(n) or cam_bounds(n, p) for n in cams})
+    ratios = tyre_ratios(scn, p) if set(cams) & set(RATIO_NAMES) else {}
+    given = bounds or {}
+    return model.build(scn, geometry={n: given.get(n) or (ratio_bounds(n, ratios[n]) if n in ratios else cam_bounds(n, p))
+                                      for n in cams})
 
 
 def build_tests(opts: FitOptions):
@@ -184,7 +194,10 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
     geometry = dict((n, (lo, hi)) for n, lo, hi in getattr(model, "geometry", ()))
     # the rigid ring keeps its own rules (and messages) unless its cams are free
     check = None if hasattr(model, "couplings") and not geometry else model.check_free
-    space = Space.make(base, free, {**geometry, **(opts.bounds or {})} or None, check=check)
+    ratios = None
+    if set(geometry) & set(RATIO_NAMES):  # the cams follow the dimensionless geometry at each test's load
+        ratios = tyre_ratios(tests[0].built.scenario, base)
+    space = Space.make(base, free, {**geometry, **(opts.bounds or {})} or None, check=check, ratios=ratios)
     # one compiled evaluator for everything exact: it returns each member's forces too
     exact = make_objective(tests, space, base, opts.loss, with_forces=True)
     evaluate = population_evaluator(exact, opts.population)
@@ -245,7 +258,9 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
         u_final, loss_final, forces_final = refined.u, refined.loss, refined.aux
     if forces_final is None:  # a finished search resumed: its best member's forces were not kept
         _, forces_final = evaluate_one(u_final)
-    p_final = jax.tree_util.tree_map(float, space.to_params(u_final, base))  # plain floats
+    # plain floats, on the first test's tyre at its load
+    p_final = jax.tree_util.tree_map(float, space.to_params(u_final, base, tests[0].built.scenario.load))
+    geometry_final = {n: float(v) for n, v in space.geometry(u_final).items()}
 
     per_test = []
     for t, (fx, fz, ok), (fx0, fz0, _) in zip(tests, forces_final, forces_initial):
@@ -263,7 +278,7 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
         })
     wall = time.perf_counter() - t0
     return {
-        "params": p_final, "free": free, "space": space, "base": base,
+        "params": p_final, "geometry": geometry_final, "free": free, "space": space, "base": base,
         "history": res.history, "refine_history": refined.history if refined else [],
         "tests": per_test,
         "summary": {
@@ -275,8 +290,10 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
             "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,
             "free": list(free), "devices": evaluate.devices, "processes": distributed.process_count(),
             "refine_stopped_at": refined.stopped_at if refined else None,
-            "fitted": {n: float(getattr(p_final, n)) for n in free},
-            "initial": {n: float(getattr(base, n)) for n in free},
+            "fitted": {n: float(geometry_final[n]) if n in geometry_final else float(getattr(p_final, n)) for n in free},
+            "initial": {n: float(dict(space.ratios)[n]) if n in dict(space.ratios) else float(getattr(base, n))
+                        for n in free},
+            "geometry": geometry_final or None,
             "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search, "wall_s": wall,
         },
     }
@@ -298,6 +315,7 @@ class FitResult:
     free: tuple
     summary: dict
     tests: list
+    geometry: Optional[dict] = None  # the six dimensionless geometry ratios, when the fit used them
 
 
 def fit(b, measurements, free=None, population: int = 64, generations: int = 20, refine_steps: int = 50,
@@ -347,4 +365,4 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
              for k, best in r["refine_history"]]
     s = r["summary"]
     return FitResult(r["params"], float(s["loss_final"]), float(s["loss_initial"]), rows, tuple(r["free"]), s,
-                     r["tests"])
+                     r["tests"], r["geometry"] or None)

@@ -3,7 +3,11 @@ r"""Identification: population search (evosax) over log-parameters, then gradien
 **Search space.** The free parameters $\theta_j$ are searched in normalised log
 coordinates $u_j \in [0, 1]$, $\ln\theta_j = \ln l_j + u_j(\ln h_j - \ln l_j)$, with bounds
 $[l_j, h_j]$ (default as the seed paper: stiffnesses $1 \dots 10^8$, dampers
-$1 \dots 10^4$, SI). The other parameters stay at the tyre's values.
+$1 \dots 10^4$, SI). The other parameters stay at the tyre's values. A contact-length
+coefficient whose lower bound is 0 (`q_ra1`, `q_ra2`, `LINEAR_FROM_ZERO`) is searched in
+the linear coordinate $\theta_j = l_j + u_j (h_j - l_j)$. The enveloping geometry may be free
+in its dimensionless form (`models.rigid_ring_ratios`): each member's cams and contact
+half length are then rebuilt at each test's load.
 
 **Population search.** CMA-ES (default) or a simple genetic algorithm (the seed's
 method), from `evosax`, started at the tyre's values with step `std0` in $u$. The whole
@@ -77,6 +81,10 @@ def check_free(names) -> tuple[str, ...]:
     return names
 
 
+#: Names that may have a lower bound of 0, searched in a linear coordinate then (the
+#: contact-length coefficients: MF-Swift's law with one of its two terms absent).
+LINEAR_FROM_ZERO = ("q_ra1", "q_ra2")
+
 #: Parameters used only when a test is built (the effective road's cams; the contact half
 #: length the tyre derivation already used): a member's value of them would have no effect.
 BUILD_TIME_NAMES = ("a_e", "b_e", "c_e", "l_s", "a_half")
@@ -84,43 +92,96 @@ BUILD_TIME_NAMES = ("a_e", "b_e", "c_e", "l_s", "a_half")
 
 @dataclasses.dataclass(frozen=True)
 class Space:
-    """Normalised log coordinates for the free parameters (see the module docstring)."""
+    """Normalised log coordinates for the free parameters (see the module docstring).
+
+    With `ratios` (the six dimensionless geometry values of `models.rigid_ring_ratios`, as
+    `((name, default), ...)`), every member's cams and contact half length are rebuilt from
+    them at each test's load (`to_params(u, base, load)`); free ratio names take their value
+    from `u`, the others keep their default.
+    """
 
     names: tuple
     lo: np.ndarray  # ln lower bounds
     hi: np.ndarray  # ln upper bounds
+    ratios: tuple = ()  # ((name, value), ...): the geometry ratios, when the cams follow them
+    linear: tuple = ()  # per name: True where the coordinate is linear (a lower bound of 0)
 
     @staticmethod
-    def make(base, names, bounds: Optional[dict] = None, check: Optional[Callable] = None) -> "Space":
+    def make(base, names, bounds: Optional[dict] = None, check: Optional[Callable] = None,
+             ratios: Optional[dict] = None) -> "Space":
         """The space of `names` around `base` (any parameter pytree with `.replace`);
-        `check(names)` validates the names (default: the rigid ring's `check_free`)."""
-        names = (check_free if check is None else check)(names)
+        `check(names)` validates the names (default: the rigid ring's `check_free`);
+        `ratios` {name: value}: the geometry ratios (all six) when any may be free."""
+        from .models.rigid_ring_ratios import RATIO_NAMES, check_ratio_bounds
+        from .models.rigid_ring_ratios import default_bounds as ratio_bounds
+
+        names = (check if check is not None else check_free)(names)
         bounds = dict(bounds or {})
         for n in bounds:
             if n not in names:
                 raise ValueError(f"--bounds: {n!r} is not a free parameter (free: {', '.join(names)})")
-        lo, hi = [], []
+        ratios = dict(ratios or {})
+        if any(n in RATIO_NAMES for n in names) and set(ratios) != set(RATIO_NAMES):
+            raise ValueError(f"free = {', '.join(n for n in names if n in RATIO_NAMES)}: a geometry ratio needs "
+                             f"the tyre's six ratios ({', '.join(RATIO_NAMES)})")
+        check_ratio_bounds({n: b for n, b in bounds.items() if n in RATIO_NAMES})
+        lo, hi, linear = [], [], []
         for n in names:
-            v = float(getattr(base, n))
-            a, b = bounds.get(n, default_bounds(n, v))
-            if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
+            v = float(ratios[n]) if n in RATIO_NAMES else float(getattr(base, n))
+            a, b = bounds.get(n) or (ratio_bounds(n, v) if n in RATIO_NAMES else default_bounds(n, v))
+            lin = n in LINEAR_FROM_ZERO and a == 0
+            if not (np.isfinite(a) and np.isfinite(b) and (0 <= a < b if lin else 0 < a < b)):
                 raise ValueError(f"--bounds: {n} = [{a:g}, {b:g}] must satisfy 0 < lower < upper")
-            lo.append(np.log(a))
-            hi.append(np.log(b))
-        return Space(names, np.array(lo), np.array(hi))
+            lo.append(a if lin else np.log(a))
+            hi.append(b if lin else np.log(b))
+            linear.append(lin)
+        order = tuple((n, float(ratios[n])) for n in RATIO_NAMES) if ratios else ()
+        return Space(names, np.array(lo), np.array(hi), order, tuple(linear))
 
     @property
     def dim(self) -> int:
         return len(self.names)
 
-    def to_params(self, u, base: TyreParams) -> TyreParams:
-        u = jnp.clip(u, 0.0, 1.0)
-        vals = jnp.exp(self.lo + u * (self.hi - self.lo))
-        return base.replace(**{n: vals[i] for i, n in enumerate(self.names)})
+    def _is_linear(self):
+        return np.array(self.linear if self.linear else (False,) * self.dim)
 
-    def from_params(self, p: TyreParams) -> np.ndarray:
-        v = np.log(np.array([float(getattr(p, n)) for n in self.names]))
-        return np.clip((v - self.lo) / (self.hi - self.lo), 0.0, 1.0)
+    def values(self, u) -> dict:
+        """{name: value} of the free parameters at `u`."""
+        u = jnp.clip(u, 0.0, 1.0)
+        x = self.lo + u * (self.hi - self.lo)
+        vals = jnp.where(self._is_linear(), x, jnp.exp(x))
+        return {n: vals[i] for i, n in enumerate(self.names)}
+
+    def geometry(self, u) -> dict:
+        """The six geometry ratios at `u` (free ones from `u`, the others their defaults); {} without."""
+        if not self.ratios:
+            return {}
+        out = dict(self.ratios)
+        out.update({n: v for n, v in self.values(u).items() if n in out})
+        return out
+
+    def to_params(self, u, base: TyreParams, load=None) -> TyreParams:
+        """`base` with the free parameters at `u`; with `ratios`, the cams and contact half length
+        rebuilt at `load` (N, the test's static load; needed then)."""
+        vals = self.values(u)
+        plain = {n: v for n, v in vals.items() if n not in dict(self.ratios)}
+        p = base.replace(**plain) if plain else base
+        if self.ratios:
+            from .models.rigid_ring_ratios import apply_ratios
+
+            if load is None:
+                raise ValueError("Space.to_params: the geometry ratios need the test's load")
+            p = apply_ratios(p, load, self.geometry(u))
+        return p
+
+    def from_params(self, p: TyreParams, ratios: Optional[dict] = None) -> np.ndarray:
+        """The coordinates of `p` (geometry ratios from `ratios`, default the space's own)."""
+        r = dict(self.ratios)
+        r.update(ratios or {})
+        v = np.array([float(r[n]) if n in r else float(getattr(p, n)) for n in self.names])
+        lin = self._is_linear()
+        x = np.where(lin, v, np.log(np.where(lin, 1.0, v)))
+        return np.clip((x - self.lo) / (self.hi - self.lo), 0.0, 1.0)
 
 
 def load_bounds(path: str) -> dict:
@@ -194,7 +255,7 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
         for t in tests:
             # the free parameters on each test's own tyre: the load-dependent ones (contact
             # half length, cam spacing, tread mass, ...) stay those of the test's load
-            p = space.to_params(u, t.built.params)
+            p = space.to_params(u, t.built.params, t.built.scenario.load)
             fx, fz, ok_t = t.forces(p, forward_mode)
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             if with_exact:  # no tangents needed through the exact loss

@@ -3,7 +3,11 @@
 A file is a flat table of `name = number`; the names may also sit in an
 optional `[tyre]` table (tyre names only) and `[quarter_car]` table
 (quarter-car names only), merged with the flat ones. A file may hold any subset
-of the names: it is a set of overrides.
+of the names: it is a set of overrides. An optional `[geometry]` table holds the
+enveloping geometry in MF-Swift's dimensionless form (`models.rigid_ring_ratios`:
+`ellips_length`, `ellips_height`, `ellips_order`, `ellips_shift`, `q_ra1`, `q_ra2`); where
+it is given, the cams and the contact half length are rebuilt from it at the run's load
+(over the flat `a_e`, `b_e`, `c_e`, `l_s`, `a_half`).
 
 ```toml
 # written by jaxtyre
@@ -34,8 +38,11 @@ from .params import (
     check_value,
 )
 
+#: The dimensionless geometry (`models.rigid_ring_ratios.RATIO_NAMES`; typed here so that this
+#: module imports no model).
+RATIO_NAMES = ("ellips_length", "ellips_height", "ellips_order", "ellips_shift", "q_ra1", "q_ra2")
 _KNOWN = PARAM_NAMES + QUARTER_CAR_NAMES
-_TABLES = {"tyre": PARAM_NAMES, "quarter_car": QUARTER_CAR_NAMES}
+_TABLES = {"tyre": PARAM_NAMES, "quarter_car": QUARTER_CAR_NAMES, "geometry": RATIO_NAMES}
 
 
 def _one_line(text: str) -> str:
@@ -50,6 +57,10 @@ def _checked(name: str, value) -> float:
     """
     if isinstance(value, (bool, str, bytes)):
         raise ValueError(f"{name} = {_short(value)} is not a number")
+    if name in RATIO_NAMES:
+        from .models.rigid_ring_ratios import check_ratio
+
+        return check_ratio(name, value)
     try:
         return check_value(name, value)
     except ValueError as e:
@@ -117,6 +128,8 @@ def apply_overrides(
                     f"{name} = {_short(value)} is a quarter-car parameter, but there is no quarter car to apply it to"
                 )
             qc_changes[name] = _checked(name, value)
+        elif name in RATIO_NAMES:
+            continue  # the geometry: `models.rigid_ring_ratios.apply_ratios`, at the run's load
         else:
             raise _unknown(name, _KNOWN)
     new_tyre = tyre.replace(**tyre_changes) if tyre_changes else tyre
@@ -124,8 +137,10 @@ def apply_overrides(
     return new_tyre, new_qc
 
 
-def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None, header_comment: str = "") -> None:
-    """Write `tyre` (and `qc`) as a flat TOML parameter file, atomically.
+def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None, header_comment: str = "",
+                      geometry: dict | None = None) -> None:
+    """Write `tyre` (and `qc`) as a flat TOML parameter file, atomically; `geometry` (the six
+    ratios) as its `[geometry]` table.
 
     Values are written with `repr`, so `load_params_file` gives back exactly the
     same floats. The text goes to a temporary file in the same folder, which is
@@ -142,6 +157,10 @@ def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None
             values.update({n: getattr(qc, n) for n in QUARTER_CAR_NAMES})
         try:
             lines += [f"{n} = {_checked(n, v)!r}" for n, v in values.items()]
+            if geometry:
+                lines += ["", "# the enveloping geometry, dimensionless (MF-Swift's [CONTACT_PATCH] form): the cams",
+                          "# and the contact half length above are rebuilt from it at the run's load", "[geometry]"]
+                lines += [f"{n} = {_checked(n, geometry[n])!r}" for n in RATIO_NAMES]
         except ValueError as e:
             raise ValueError(f"{target}: not written: {e}") from None
     else:  # another model's parameters (the flexible ring's): every field, as it is

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import road as roads
 from .models.rigid_ring import MODELS, Couplings
-from .paramfile import apply_overrides, load_params_file
+from .paramfile import RATIO_NAMES, apply_overrides, load_params_file
 from .params import PARAM_NAMES, QuarterCarParams, TyreParams
 from .rigs import RIG_NAMES, make_rig
 from .simulate import DEFAULT_SAMPLE_RATE, Solver, make_simulator
@@ -184,6 +184,7 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None,
     `rig` is "quarter-car"; otherwise `qc` is then None. A tyre without quarter-car data gets
     one from the overrides when they give all of m_body, k_susp, c_susp, m_unsprung.
     """
+    ratios = {}  # the [geometry] of the files, if any
     if name_or_file in TYRE_NAMES:
         p = tyre(name_or_file, load)
         try:
@@ -198,6 +199,7 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None,
         if missing:
             raise ValueError(f"tyre = {name_or_file!r}: a tyre file needs every parameter; missing {', '.join(missing)}")
         p = TyreParams.from_dict(d)
+        ratios = {n: v for n, v in d.items() if n in RATIO_NAMES}
         qc_names = [n for n in QuarterCarParams.__annotations__ if n in d]
         qc = QuarterCarParams(**{n: d[n] for n in qc_names}) if len(qc_names) == 4 else None
     else:
@@ -208,6 +210,13 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None,
         if qc is None and all(n in overrides for n in qc_names):
             qc = QuarterCarParams(**{n: overrides[n] for n in qc_names})
         p, qc = apply_overrides(p, qc, overrides)
+        ratios.update({n: v for n, v in overrides.items() if n in RATIO_NAMES})
+    if ratios:  # the [geometry] of a file: the cams and contact half length at this load
+        from .models.rigid_ring_ratios import apply_ratios, ratios_of
+
+        full = ratios_of(p, float(load), name_or_file if name_or_file in TYRE_NAMES else None)
+        full.update(ratios)
+        p = jax.tree_util.tree_map(float, apply_ratios(p, float(load), full))
     return p, qc
 
 

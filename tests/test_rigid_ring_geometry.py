@@ -34,7 +34,8 @@ def test_window_road_equals_the_full_envelope(pair):
     p = b0.params
     e = effective_road(bg.profile, bg.solver.window, p.a_e, p.b_e, p.c_e, p.l_s)
     for name in ("w", "tan_beta", "dwdx"):
-        assert float(jnp.max(jnp.abs(getattr(e, name) - getattr(b0.road, name)))) == 0.0, name
+        # the window takes the max over the profile's runs (road.envelope.CamRuns): the same terms, to rounding
+        assert float(jnp.max(jnp.abs(getattr(e, name) - getattr(b0.road, name)))) < 1e-12, name
     assert bg.solver.window.i1 - bg.solver.window.i0 < b0.road.w.shape[0]  # a window, not the whole road
     tr0, tr = b0(), bg()
     assert float(jnp.max(jnp.abs(tr.Fz - tr0.Fz))) < 1e-6 * 5778.0  # only the lead-in's integration differs

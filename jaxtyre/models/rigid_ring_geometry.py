@@ -11,7 +11,11 @@ build time the window is the non-flat part of the profile widened by the reach o
 largest cams the bounds allow, $\max a_e + \max l_s / 2$ (plus 4 samples); outside it the
 effective road is the profile itself (height $w = p$, slope 0). Inside the window the
 envelope runs on $2K + 1$ offsets, $K = \lceil \max a_e / \Delta x \rceil$, so the cost per
-member is $O((n_\mathrm{window} + 2K) (2K + 1))$, independent of the lead-in's length.
+member is $O((n_\mathrm{window} + 2K) (2K + 1))$, independent of the lead-in's length; where
+the window is mostly flat (a cleat, a step, a plank: $C$ runs of equal height and single
+samples with $2C < 2K + 1$) the same max is taken over the runs (`road.envelope.CamRuns`),
+$O((n_\mathrm{window} + 2K)\,C)$: for the cleat with $a_e \le 0.99$ m, 3 runs instead of 1985
+offsets, and 128 members' windows in 0.02 s instead of 1.7 s (measured on 2 cores).
 The integration may skip the lead-in only until the widest cams reach the window.
 """
 
@@ -24,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..road import EffectiveRoad, Profile, envelope
+from ..road.envelope import CamRuns, envelope_runs
 
 #: The cam parameters that may be traced (fitted, differentiated) with a geometry window.
 GEOMETRY_NAMES = ("a_e", "b_e", "c_e", "l_s")
@@ -38,6 +43,7 @@ class GeometryWindow(eqx.Module):
     i1: int = eqx.field(static=True)
     K: int = eqx.field(static=True)
     bounds: tuple = eqx.field(static=True)  # ((name, lower, upper), ...)
+    runs: CamRuns | None = eqx.field(static=True, default=None)  # the window's flat runs, when cheaper
 
     @property
     def x_first(self) -> float:
@@ -64,17 +70,24 @@ def default_bounds(name: str, p) -> tuple[float, float]:
 def check_bounds(bounds: dict, p) -> tuple:
     """`bounds` {name: (lower, upper)} for the cam parameters, checked against physics.
 
-    Rules: names among `GEOMETRY_NAMES`; 0 < lower <= value <= upper, finite; the order
-    `c_e` > 1 (a superellipse with $c_e \\le 1$ has corners, not a rounded cam); a cam half
-    length of at most `MAX_CAM_LENGTH` unloaded radii (MF-Swift's ELLIPS_LENGTH, 1.46 for the
-    TNO tyre: the cam is a filter shape, longer than the tyre, but not without bound); the
+    Rules: names among `GEOMETRY_NAMES` (absolute cams) or the dimensionless ratios of
+    `rigid_ring_ratios` (`RATIO_NAMES`, checked there); 0 < lower <= value <= upper, finite;
+    the order `c_e` > 1 (a superellipse with $c_e \\le 1$ has corners, not a rounded cam); a cam
+    half length of at most `MAX_CAM_LENGTH` unloaded radii (MF-Swift's ELLIPS_LENGTH, 1.46 for
+    the TNO tyre: the cam is a filter shape, longer than the tyre, but not without bound); the
     spacing no more than the tyre's diameter.
     """
+    from .rigid_ring_ratios import RATIO_NAMES, check_ratio_bounds
+
     out = []
     r = float(p.r_free)
+    ratio = {n: b for n, b in bounds.items() if n in RATIO_NAMES}
+    out += [(n, lo, hi) for n, (lo, hi) in check_ratio_bounds(ratio).items()]
     for n, (lo, hi) in bounds.items():
+        if n in RATIO_NAMES:
+            continue
         if n not in GEOMETRY_NAMES:
-            raise ValueError(f"geometry bound {n!r} is not a cam parameter ({', '.join(GEOMETRY_NAMES)})")
+            raise ValueError(f"geometry bound {n!r} is not a cam parameter ({', '.join(GEOMETRY_NAMES + RATIO_NAMES)})")
         lo, hi = float(lo), float(hi)
         v = float(getattr(p, n))
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= v <= hi):
@@ -89,23 +102,35 @@ def check_bounds(bounds: dict, p) -> tuple:
             raise ValueError(f"geometry bound l_s = [{lo:g}, {hi:g}] m: the cam spacing must be <= the tyre's "
                              f"diameter {2 * r:g} m")
         out.append((n, lo, hi))
+    names = {n for n, _, _ in out}
+    if names & set(RATIO_NAMES) and names & set(GEOMETRY_NAMES):
+        raise ValueError(f"free: the cams are either lengths ({', '.join(sorted(names & set(GEOMETRY_NAMES)))}) or "
+                         f"ratios ({', '.join(sorted(names & set(RATIO_NAMES)))}), not both")
     return tuple(sorted(out))
 
 
 def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
-    """The window of `profile` the cams can change, for the largest cams `bounds` allow."""
+    """The window of `profile` the cams can change, for the largest cams `bounds` allow.
+
+    With ratio bounds the cam spacing follows the member's deflection, so the window allows
+    the largest spacing there is (the tyre's diameter, `apply_ratios`' cap)."""
+    from .rigid_ring_ratios import RATIO_NAMES
+
     b = {n: hi for n, _, hi in bounds}
-    a_max = max(b.get("a_e", float(p.a_e)), float(p.a_e))
-    l_max = max(b.get("l_s", float(p.l_s)), float(p.l_s))
+    r0 = float(p.r_free)
+    a_max = max(b.get("a_e", float(p.a_e)), b.get("ellips_length", 0.0) * r0, float(p.a_e))
+    l_max = 2.0 * r0 if set(b) & set(RATIO_NAMES) else max(b.get("l_s", float(p.l_s)), float(p.l_s))
     dx = profile.dx
     z = np.asarray(profile.z)
     n = z.size
-    K = max(1, int(math.ceil(a_max / dx)))
+    K = max(1, int(math.ceil(a_max / dx)), int(math.ceil(0.5 * l_max / dx)))
     busy = np.nonzero(np.diff(z) != 0)[0]
     if busy.size == 0:  # a flat road: nothing to rebuild (an empty window would not compile; keep 2 samples)
         return GeometryWindow(0, min(2, n), K, bounds)
     reach = int(math.ceil((a_max + 0.5 * l_max) / dx)) + 4
-    return GeometryWindow(max(0, int(busy.min()) - reach), min(n, int(busy.max()) + 2 + reach), K, bounds)
+    i0, i1 = max(0, int(busy.min()) - reach), min(n, int(busy.max()) + 2 + reach)
+    runs = CamRuns.of(z[i0:i1])
+    return GeometryWindow(i0, i1, K, bounds, runs if 2 * runs.count < 2 * K + 1 else None)
 
 
 def effective_road(profile: Profile, win: GeometryWindow, a_e, b_e, c_e, l_s) -> EffectiveRoad:
@@ -118,7 +143,10 @@ def effective_road(profile: Profile, win: GeometryWindow, a_e, b_e, c_e, l_s) ->
     i0, i1 = win.i0, win.i1
     z = jnp.asarray(profile.z)
     sub = Profile(profile.x0 + i0 * profile.dx, profile.dx, z[i0:i1], profile.x_ref)
-    e = envelope(sub, a_e, b_e, c_e, l_s, max_half_window=win.K)
+    if win.runs is not None:  # a mostly flat window: the max over its runs (exact, O(n C))
+        e = envelope_runs(sub, win.runs, a_e, b_e, c_e, l_s, win.K)
+    else:
+        e = envelope(sub, a_e, b_e, c_e, l_s, max_half_window=win.K)
     w = z.at[i0:i1].set(e.w)
     tb = jnp.zeros_like(z).at[i0:i1].set(e.tan_beta)
     dw = jnp.zeros_like(z).at[i0:i1].set(e.dwdx)

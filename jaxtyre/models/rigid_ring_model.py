@@ -151,9 +151,12 @@ class RigidRingModel(AbstractTyreModel):
                 "loaded": modes(b.params, self.couplings, "loaded", float(b.scenario.load))}
 
     def param_names(self) -> tuple[str, ...]:
+        from .rigid_ring_ratios import RATIO_NAMES
+
         removed = set(self.couplings.removed)
         geometry = {n for n, _, _ in self.geometry}
-        return tuple(n for n in PARAM_NAMES if (n not in NOT_FITTABLE or n in geometry) and n not in removed)
+        ratios = RATIO_NAMES if geometry & set(RATIO_NAMES) else ()
+        return tuple(n for n in PARAM_NAMES if (n not in NOT_FITTABLE or n in geometry) and n not in removed) + ratios
 
     def default_free(self) -> tuple[str, ...]:
         from ..params import COUPLING_NAMES

@@ -307,3 +307,113 @@ def basic_curve_step(X, h, X_step, a_e, b_e, c_e):
     sigma = jnp.where(near, (1.0 - t_safe**c_e) ** (1.0 / c_e), 0.0)
     before = jnp.where(near, jnp.maximum(0.0, h - b_e + b_e * sigma), 0.0)
     return jnp.where(X > X_step, h, before)
+
+
+# --------------------------------------------------------------------------
+# The same envelope from the profile's flat runs (cheap when the road is mostly flat)
+# --------------------------------------------------------------------------
+
+#: A run of at least this many equal heights is one candidate of `CamRuns` (shorter runs
+#: are taken sample by sample).
+MIN_RUN = 4
+_FAR = 10**9  # samples: the profile's end values extend to here (its end extension)
+
+
+class CamRuns(eqx.Module):
+    r"""The profile as candidates of the cam's max: runs of equal height and single samples.
+
+    Each candidate $c$ is an index interval $[s_c, e_c]$ of samples that all have the height
+    $p_{h_c}$ (`height_index`); the profile's first and last runs extend to $\mp\infty$
+    (its end extension). Over a run the cam's term $p + b_e(\sigma(\xi) - 1)$ is largest at
+    the run's sample nearest the cam's lowest point ($\sigma$ falls with $|\xi|$), so
+
+    $$ w_\mathrm{cam}(X_j) = \max_c \left[ p_{h_c} + b_e\left(\sigma(d_c(j)\,\Delta x) - 1\right) \right],
+       \qquad d_c(j) = \max(s_c - j,\; 0,\; j - e_c), $$
+
+    which is the grid max of `cam_height` exactly (the same offsets, the same drops), at a
+    cost of $O(n\,C)$ for $C$ candidates instead of $O(n\,(2K + 1))$: a cleat on a flat
+    road is three runs, whatever the cams' reach. All fields are static index tuples.
+    """
+
+    height_index: tuple = eqx.field(static=True)
+    start: tuple = eqx.field(static=True)
+    end: tuple = eqx.field(static=True)
+
+    @property
+    def count(self) -> int:
+        return len(self.start)
+
+    @staticmethod
+    def of(z, min_run: int = MIN_RUN) -> "CamRuns":
+        """The candidates of the concrete heights `z` (NumPy or concrete JAX)."""
+        z = np.asarray(z, dtype=float)
+        n = z.size
+        edges = np.flatnonzero(np.diff(z) != 0) + 1
+        bounds = np.concatenate([[0], edges, [n]])
+        hi, st, en = [], [], []
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            a, b = int(a), int(b)
+            first, last = a == 0, b == n
+            if b - a >= min_run or first or last:  # the end runs always (the end extension)
+                hi.append(a)
+                st.append(-_FAR if first else a)
+                en.append(_FAR if last else b - 1)
+            else:
+                for i in range(a, b):
+                    hi.append(i)
+                    st.append(i)
+                    en.append(i)
+        return CamRuns(tuple(hi), tuple(st), tuple(en))
+
+
+def _cam_height_runs_ext(z, runs: CamRuns, dx: float, a_e, b_e, c_e, ext: int, K: int):
+    r"""`_cam_height_ext` from the runs: $w_\mathrm{cam}$ on the grid extended by `ext` each side.
+
+    The drops are tabulated once for the distances $0 \dots K$ (samples; beyond, out of
+    reach: $-\infty$), so each of the $n\,C$ terms is a look-up, not a power.
+    """
+    n = z.shape[0]
+    j = jnp.arange(n + 2 * ext) - ext
+    hi = jnp.asarray(np.asarray(runs.height_index, dtype=np.int32))
+    st = jnp.asarray(np.asarray(runs.start, dtype=np.int64 if jax.config.jax_enable_x64 else np.int32))
+    en = jnp.asarray(np.asarray(runs.end, dtype=st.dtype))
+    table = jnp.concatenate([_cam_drop(jnp.arange(K + 1), dx, a_e, b_e, c_e), jnp.full((1,), -jnp.inf)])
+
+    def dist(c):
+        return jnp.minimum(jnp.maximum(jnp.maximum(st[c] - j, 0), j - en[c]), K + 1)
+
+    sg = lax.stop_gradient
+    zs, ts = sg(z), sg(table)
+
+    def body(c, carry):
+        best, arg = carry
+        cand = zs[hi[c]] + ts[dist(c)]
+        better = cand > best
+        return jnp.where(better, cand, best), jnp.where(better, c, arg)
+
+    init = (jnp.full(j.shape, -jnp.inf, dtype=zs.dtype), jnp.zeros(j.shape, dtype=jnp.int32))
+    _, arg = lax.fori_loop(0, runs.count, body, init)
+    arg = sg(arg)
+    return z[hi[arg]] + table[dist(arg)]
+
+
+def envelope_runs(profile: Profile, runs: CamRuns, a_e, b_e, c_e, l_s, max_half_window: int) -> EffectiveRoad:
+    r"""`envelope(profile, a_e, b_e, c_e, l_s, max_half_window)` computed from `runs`
+    (`CamRuns.of(profile.z)`): the same tables (to rounding), at $O(n\,C)$ cost.
+
+    For traced cams (a fit, a Jacobian): $l_s/2 \le$ `max_half_window` $\Delta x$ is needed,
+    as in `envelope`. Differentiable in the cam parameters and the profile heights.
+    """
+    where = "envelope_runs"
+    _check_cam(where, a_e=a_e, b_e=b_e, c_e=c_e, l_s=l_s)
+    dx = profile.dx
+    ext = int(max_half_window) + 2
+    z = jnp.asarray(profile.z)
+    n = z.shape[0]
+    wc = _cam_height_runs_ext(z, runs, dx, a_e, b_e, c_e, ext, int(max_half_window))
+    jj = jnp.arange(-1, n + 1, dtype=wc.dtype) + ext
+    half = 0.5 * l_s / dx
+    w = 0.5 * (interp_index(wc, jj + half) + interp_index(wc, jj - half))
+    tan_beta = (interp_index(wc, jj + half) - interp_index(wc, jj - half))[1:-1] / l_s
+    dwdx = (w[2:] - w[:-2]) / (2.0 * dx)
+    return EffectiveRoad(x0=profile.x0, dx=dx, w=w[1:-1], tan_beta=tan_beta, dwdx=dwdx, x_ref=profile.x_ref)
