@@ -218,6 +218,9 @@ def cmd_modes(a) -> int:
 def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--measured", action="append", required=True, metavar="FILE.csv[@key=value,...]",
                    help="measured test (t_s, Fx_N, Fz_N); repeat for several tests; own rig options after @")
+    p.add_argument("--validate", action="append", default=[], metavar="FILE.csv[@key=value,...]",
+                   help="held-out test: simulated with the fitted parameters and reported (summary.json "
+                        "'validation'), not fitted; repeat for several")
     _add_scenario_args(p)
     p.add_argument("--free", default=None, help="comma-separated parameters to fit (default: the ten couplings)")
     p.add_argument("--bounds", default=None, help="TOML file: name = [lower, upper]")
@@ -228,6 +231,13 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
                    help="stop the refinement after this many steps in which the best smooth loss fell by "
                         "less than 0.1 %% (0: run every step; default 10)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--design", type=int, default=None,
+                   help="generations of a Latin-hypercube start over the free geometry ratios' bounds before "
+                        "the evolution strategy (default: 2 when a geometry ratio is free, else 0)")
+    p.add_argument("--restart-after", type=int, default=0,
+                   help="restart the evolution strategy from the best member after this many generations "
+                        "without a 0.1 %% gain (0: never)")
+    p.add_argument("--std0", type=float, default=0.05, help="initial step of the search in normalised coordinates")
     p.add_argument("--algorithm", default="cma-es", help="cma-es or ga")
     p.add_argument("--loss", default="both", help="peaks, trace or both")
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate in normalised log space")
@@ -271,10 +281,11 @@ def cmd_fit(a) -> int:
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise ValueError(f"--out {a.out!r} exists and is not a folder")
     free = DEFAULT_FREE if a.free is None else tuple(s.strip() for s in a.free.split(",") if s.strip())
-    opts = FitOptions(measured=tuple(a.measured), scenario=_scenario(a), free=free,
+    opts = FitOptions(measured=tuple(a.measured), scenario=_scenario(a), free=free, validate=tuple(a.validate),
                       bounds=load_bounds(a.bounds) if a.bounds else None, population=a.population,
                       generations=a.generations, refine_steps=a.refine_steps,
-                      refine_patience=a.refine_patience, seed=a.seed,
+                      refine_patience=a.refine_patience, seed=a.seed, design=a.design,
+                      restart_after=a.restart_after, std0=a.std0,
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
                       progress=not a.no_progress and distributed.is_main(),
@@ -310,6 +321,11 @@ def _write_fit(a, r, t0) -> None:
         write_json(os.path.join(out, "summary.json"), s)
     print(f"fit {a.model}: loss {s['loss_initial']:.4g} -> {s['loss_search']:.4g} (search) -> {s['loss_final']:.4g}; "
           f"{s['evaluations']} evaluations, {s['wall_s']:.1f} s -> {out}")
+    for t in s["tests"]:
+        print(f"  fitted    {os.path.basename(t['file'])}: NRMSE Fx {100 * t['nrmse_Fx']:.1f} %, Fz {100 * t['nrmse_Fz']:.1f} %")
+    for t in s.get("validation") or ():
+        print(f"  held out  {os.path.basename(t['file'])} ({t['speed_kmh']:g} km/h, {t['load_N']:g} N): "
+              f"NRMSE Fx {100 * t['nrmse_Fx']:.1f} %, Fz {100 * t['nrmse_Fz']:.1f} %")
 
 
 def _add_modes_args(p: argparse.ArgumentParser) -> None:
@@ -362,6 +378,9 @@ def cmd_sensitivity(a) -> int:
 
 
 def _add_sensitivity_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--validate", action="append", default=[], metavar="FILE.csv[@key=value,...]",
+                   help="held-out test: simulated with the fitted parameters and reported (summary.json "
+                        "'validation'), not fitted; repeat for several")
     _add_scenario_args(p)
     p.add_argument("--free", default=None,
                    help="comma list of parameters (default: the ten couplings the model keeps); any tyre parameter "
@@ -457,7 +476,7 @@ def main(argv=None) -> int:
     if a.command is None:
         parser.error(f"a command is required: {', '.join(COMMANDS)}")
     for k, v in vars(a).items():  # `--lr=--`: argparse hands a single-valued option an empty list
-        if isinstance(v, list) and k != "measured":
+        if isinstance(v, list) and k not in ("measured", "validate"):
             parser.error(f"argument --{k.replace('_', '-')}: expected one value, got {v!r}")
     try:
         n_cpu = getattr(a, "cpu_devices", None)

@@ -19,6 +19,7 @@ import time
 from typing import Callable, Optional
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from . import features as feat
@@ -49,6 +50,9 @@ class FitOptions:
     lr: float = 3e-3
     n_starts: int = 4
     refine_patience: int = 10  # stop the refinement after this many steps without progress (0: never)
+    validate: tuple = ()  # held-out tests "file.csv[@key=value,...]": simulated with the result, not fitted
+    design: Optional[int] = None  # Latin-hypercube generations over the free geometry ratios (None: 2 if any)
+    restart_after: int = 0  # restart the strategy after this many generations without progress (0: never)
     refine_tol: float = 1e-3  # progress: the best smooth loss falls by this fraction
     tau_rel: float = DEFAULT_TAU_REL
     checkpoint: Optional[str] = None
@@ -150,23 +154,39 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
                                       for n in cams})
 
 
-def build_tests(opts: FitOptions):
+def build_tests(opts: FitOptions, args=None, flag: str = "--measured"):
+    """One `identify.Test` per `args` (default `opts.measured`)."""
     tests = []
-    for arg in opts.measured:
+    for arg in opts.measured if args is None else args:
         path, own = parse_measured_arg(arg)
         data = read_measured(path)
-        b = build_for_fit(test_scenario(opts.scenario, data["t_s"], own, f"--measured {arg}"), opts.free, opts.bounds)
+        b = build_for_fit(test_scenario(opts.scenario, data["t_s"], own, f"{flag} {arg}"), opts.free, opts.bounds)
         tests.append(build_test(path, b, data["t_s"], data["Fx_N"], data["Fz_N"]))
-    if not tests:
+    if not tests and args is None:
         raise ValueError("--measured: at least one measured test is needed")
     return tests
+
+
+def validate(tests, space, u) -> list[dict]:
+    """Held-out tests simulated with the fitted point `u` (each at its own load and speed, the
+    geometry ratios rebuilt there): NRMSE of Fx and Fz against the measurement."""
+    out = []
+    for t in tests:
+        p = space.to_params(jnp.asarray(u), t.built.params, t.built.scenario.load)
+        tr = t.built(p)
+        tg = t.target
+        fx, fz = (np.interp(np.asarray(tg.t), np.asarray(tr.t), np.asarray(c)) for c in (tr.Fx, tr.Fz))
+        out.append({"file": t.name, "speed_kmh": t.built.scenario.speed_kmh, "load_N": t.built.scenario.load,
+                    "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz), "ok": bool(tr.ok)})
+    return out
 
 
 def run_fit(opts: FitOptions) -> dict:
     """Run the identification; returns everything the CLI writes (see cli.cmd_fit)."""
     t0 = time.perf_counter()
     check_counts(opts)
-    return fit_tests(build_tests(opts), opts, t0)
+    tests = build_tests(opts)
+    return fit_tests(tests, opts, t0, build_tests(opts, opts.validate, "--validate"))
 
 
 def check_counts(opts: FitOptions) -> None:
@@ -176,11 +196,17 @@ def check_counts(opts: FitOptions) -> None:
     _positive_int("refine-steps", opts.refine_steps, 0)
     _positive_int("refine-patience", opts.refine_patience, 0)
     _positive_int("seed", opts.seed, 0, 2**32 - 1)
+    if opts.design is not None:
+        _positive_int("design", opts.design, 0, max(opts.generations, 0))
+    _positive_int("restart-after", opts.restart_after, 0)
+    if isinstance(opts.std0, bool) or not isinstance(opts.std0, (int, float)) or not (math.isfinite(opts.std0)
+                                                                                      and 0 < opts.std0 <= 1):
+        raise ValueError(f"--std0 = {opts.std0!r} must be a number in (0, 1]")
     if isinstance(opts.lr, bool) or not isinstance(opts.lr, (int, float)) or not (math.isfinite(opts.lr) and opts.lr > 0):
         raise ValueError(f"--lr = {opts.lr!r} must be a finite number > 0")
 
 
-def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
+def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None, held_out=()) -> dict:
     """The identification over built tests (`identify.Test`s): search, refinement, report.
 
     Every test's `built` is a `model.Built` of one model; `opts.free` are checked by it
@@ -224,16 +250,19 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None) -> dict:
                         (own_lock.acquire if own_lock is not None else (lambda: None)))
     try:
         return _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate, evaluate_one, u0,
-                                     loss_initial, forces_initial, meta)
+                                     loss_initial, forces_initial, meta, held_out)
     finally:
         if own_lock is not None:
             own_lock.release()
 
 
 def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate, evaluate_one, u0, loss_initial,
-                          forces_initial, meta):
+                          forces_initial, meta, held_out=()):
+    geo_dims = tuple(i for i, n in enumerate(space.names) if n in RATIO_NAMES)
+    design = (2 if geo_dims else 0) if opts.design is None else opts.design
     res = search(evaluate, u0, opts.population, opts.generations, opts.seed, opts.algorithm, opts.std0,
-                 opts.checkpoint, opts.resume, meta, opts.progress)
+                 opts.checkpoint, opts.resume, meta, opts.progress, design=min(design, opts.generations),
+                 design_dims=geo_dims or None, stall=opts.restart_after)
     t_search = time.perf_counter()
     u_best, loss_best, forces_best = res.best_u, res.best_loss, res.best_aux
     if res.best_loss >= loss_initial:
@@ -276,6 +305,7 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
             "trace": {"t_s": np.asarray(tg.t), "Fx_meas": np.asarray(tg.fx), "Fz_meas": np.asarray(tg.fz),
                       "Fx_fit": np.asarray(fx), "Fz_fit": np.asarray(fz)},
         })
+    validation = validate(held_out, space, u_final)
     wall = time.perf_counter() - t0
     return {
         "params": p_final, "geometry": geometry_final, "free": free, "space": space, "base": base,
@@ -288,12 +318,14 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
             "evaluations": res.evaluations + (refined.evaluations if refined else 0),
             "population": opts.population, "generations": opts.generations, "refine_steps": opts.refine_steps,
             "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,
+            "design_generations": design, "restart_after": opts.restart_after, "std0": opts.std0,
             "free": list(free), "devices": evaluate.devices, "processes": distributed.process_count(),
             "refine_stopped_at": refined.stopped_at if refined else None,
             "fitted": {n: float(geometry_final[n]) if n in geometry_final else float(getattr(p_final, n)) for n in free},
             "initial": {n: float(dict(space.ratios)[n]) if n in dict(space.ratios) else float(getattr(base, n))
                         for n in free},
             "geometry": geometry_final or None,
+            "validation": validation,
             "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search, "wall_s": wall,
         },
     }
@@ -321,7 +353,7 @@ class FitResult:
 def fit(b, measurements, free=None, population: int = 64, generations: int = 20, refine_steps: int = 50,
         seed: int = 0, *, loss: str = "both", bounds: Optional[dict] = None, algorithm: str = "cma-es",
         lr: float = 3e-3, refine_patience: int = 10, checkpoint: Optional[str] = None, resume: bool = False,
-        progress: bool = False) -> FitResult:
+        progress: bool = False, design: Optional[int] = None, restart_after: int = 0, std0: float = 0.05) -> FitResult:
     r"""Identify `free` parameters of the built test `b`'s model from `measurements`.
 
     Each `jaxtyre.Measurement` is simulated with `b`'s scenario at its own speed, load and
@@ -356,7 +388,8 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
     opts = FitOptions(measured=tuple(m.name for m in measurements), scenario=b.scenario, free=free, bounds=bounds,
                       population=population, generations=generations, refine_steps=refine_steps, seed=seed,
                       algorithm=algorithm, loss=loss, lr=lr, refine_patience=refine_patience,
-                      checkpoint=checkpoint, resume=resume, progress=progress)
+                      checkpoint=checkpoint, resume=resume, progress=progress, design=design,
+                      restart_after=restart_after, std0=std0)
     check_counts(opts)
     r = fit_tests(tests, opts, t0)
     rows = [dict(phase=0, step=int(g), best_loss=float(best), mean_loss=float(mean), diverged=int(div), wall_s=float(w))

@@ -391,7 +391,7 @@ def _split_aux(out):
     return out if isinstance(out, tuple) else (out, None)
 
 
-def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, evaluations) -> None:
+def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, evaluations, since: int = 0) -> None:
     """Write the search state to `path` atomically (a unique temporary beside it, then
     `os.replace`); on any error the temporary is removed and `OutputError` raised."""
     leaves = jax.tree_util.tree_leaves(state)
@@ -400,6 +400,7 @@ def _save_checkpoint(path: str, meta: dict, state, best_u, best_loss, history, e
     arrays["best_loss"] = np.asarray(best_loss)
     arrays["history"] = np.asarray(history, dtype=float).reshape(-1, 5)
     arrays["evaluations"] = np.asarray(evaluations)
+    arrays["since"] = np.asarray(since)  # generations without progress (the restart trigger)
     arrays["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
     folder = os.path.dirname(os.path.abspath(path))
     tmp = None
@@ -432,7 +433,8 @@ def _load_checkpoint(source, meta: dict, template, name: Optional[str] = None):
         new = [jnp.asarray(z[f"leaf_{i}"], dtype=jnp.asarray(x).dtype) for i, x in enumerate(leaves)]
         state = jax.tree_util.tree_unflatten(treedef, new)
         history = [list(r) for r in z["history"]]
-        return state, np.asarray(z["best_u"]), float(z["best_loss"]), history, int(z["evaluations"])
+        since = int(z["since"]) if "since" in z.files else 0
+        return state, np.asarray(z["best_u"]), float(z["best_loss"]), history, int(z["evaluations"]), since
 
 
 def _read_checkpoint(path: str) -> Optional[bytes]:
@@ -448,11 +450,22 @@ def _read_checkpoint(path: str) -> Optional[bytes]:
 
 def search(evaluate, u0, population: int, generations: int, seed: int, algo: str = "cma-es",
            std0: float = 0.05, checkpoint: Optional[str] = None, resume: bool = False,
-           meta: Optional[dict] = None, progress: bool = True) -> SearchResult:
+           meta: Optional[dict] = None, progress: bool = True, design: int = 0,
+           design_dims: Optional[tuple] = None, stall: int = 0, stall_tol: float = 1e-3) -> SearchResult:
     """Population search in u-space; see the module docstring.
 
     `evaluate(U) -> losses` or `-> (losses, aux)`; with aux, the best member's aux is kept
     (`SearchResult.best_aux`). `ask` and `tell` are jitted (bitwise as evosax eagerly).
+
+    **Design.** The first `design` generations (of the `generations`) are a space-filling
+    start: the coordinates `design_dims` (indices; default all) drawn uniformly over their
+    whole bounds [0, 1] (a Latin hypercube per generation), the others at `u0`; the search
+    then starts from the best member found (multi-start, in one compiled population).
+
+    **Restarts.** With `stall` > 0, the evolution strategy is started again from the best
+    member so far, at the initial step `std0`, whenever the best loss has not fallen by a
+    relative `stall_tol` for `stall` generations (IPOP's trigger; the population stays the
+    same, so nothing is compiled again).
     """
     from tqdm import tqdm
 
@@ -463,35 +476,60 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
     state, evaluations = _init_state(es, params, algo, jax.random.fold_in(key, 10**6), jnp.asarray(u0),
                                      lambda u: _split_aux(evaluate(u))[0], population, std0)
     state = _strong(state)
-    best_u, best_loss, best_aux, history, start = np.asarray(u0), np.inf, None, [], 0
+    best_u, best_loss, best_aux, history, start, since = np.asarray(u0), np.inf, None, [], 0, 0
     meta = dict(meta or {}, algo=algo, population=population, seed=seed, std0=std0, dim=dim)
+    if design or stall:  # older checkpoints (without them) stay readable
+        meta.update(design=design, design_dims=None if design_dims is None else [int(d) for d in design_dims],
+                    stall=stall, stall_tol=stall_tol)
     if resume and checkpoint:
         data = _read_checkpoint(checkpoint)
         if data is not None:
-            state, best_u, best_loss, history, evaluations = _load_checkpoint(io.BytesIO(data), meta, state,
-                                                                              checkpoint)
+            state, best_u, best_loss, history, evaluations, since = _load_checkpoint(io.BytesIO(data), meta,
+                                                                                     state, checkpoint)
             start = len(history)
     wall0 = time.perf_counter() - (history[-1][4] if history else 0.0)
     bar = tqdm(range(start, generations), initial=start, total=generations, desc="search",
                disable=None if progress else True, leave=False)
+    dims = np.arange(dim) if design_dims is None else np.asarray(design_dims, dtype=int)
+
+    def restart(g):
+        return _strong(es.init(jax.random.fold_in(key, 2 * 10**6 + g), jnp.asarray(best_u), params)) \
+            if algo == "cma-es" else state
+
     for g in bar:
         k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g))
-        u, state = ask(k_ask, state, params)
-        u = jnp.clip(u, 0.0, 1.0)
+        designed = g < design
+        if designed:  # a Latin hypercube over the design coordinates, the others at u0
+            k = jax.random.split(k_ask, len(dims) + 1)
+            u = np.tile(np.asarray(u0, dtype=float), (population, 1))
+            for c, d in enumerate(dims):
+                perm = np.asarray(jax.random.permutation(k[c], population))
+                u[:, d] = (perm + np.asarray(jax.random.uniform(k[-1], (population,)))) / population
+            u = jnp.asarray(u)
+        else:
+            u, state = ask(k_ask, state, params)
+            u = jnp.clip(u, 0.0, 1.0)
         fit, aux = _split_aux(evaluate(u))
-        state, _ = tell(k_tell, u, fit, state, params)
+        if not designed:
+            state, _ = tell(k_tell, u, fit, state, params)
         fit_np = np.asarray(fit)
         evaluations += population
         i = int(np.argmin(fit_np))
+        improved = fit_np[i] < best_loss * (1.0 - stall_tol)
         if fit_np[i] < best_loss:
             best_loss, best_u = float(fit_np[i]), np.asarray(u[i])
             best_aux = None if aux is None else member(evaluate, aux, i)
+        since = 0 if improved or designed else since + 1
+        if designed and g == design - 1:  # the design is over: the strategy starts at its best
+            state, since = restart(g), 0
+        elif stall and since >= stall:
+            state, since = restart(g), 0
         ok = fit_np < PENALTY
         mean = float(fit_np[ok].mean()) if ok.any() else PENALTY
         history.append([g, best_loss, mean, float((~ok).sum()), time.perf_counter() - wall0])
         bar.set_postfix(best=f"{best_loss:.3g}")
         if checkpoint:  # process 0 writes it; the others learn whether that worked
-            on_main(lambda: _save_checkpoint(checkpoint, meta, state, best_u, best_loss, history, evaluations))
+            on_main(lambda: _save_checkpoint(checkpoint, meta, state, best_u, best_loss, history, evaluations, since))
     bar.close()
     return SearchResult(np.asarray(best_u), float(best_loss), history, evaluations, best_aux)
 

@@ -7,8 +7,10 @@ parameters, so the cams can be fitted and differentiated like any coupling
 (`jt.jacobian(b, ["a_e", "l_s"])`, `fit(free=[..., "l_s"])`).
 
 **Cost: a window.** The cams only change the road where the profile is not flat. At
-build time the window is the non-flat part of the profile widened by the reach of the
-largest cams the bounds allow, $\max a_e + \max l_s / 2$ (plus 4 samples); outside it the
+build time the window is the non-flat part of the profile widened by the distance at which
+the cams the bounds allow first lift off the flat road (`cam_reach`: a fraction of
+$\max a_e$ set by the obstacle's height over the cams' height and their order) plus
+$\max l_s / 2$ (and 4 samples); outside it the
 effective road is the profile itself (height $w = p$, slope 0). Inside the window the
 envelope runs on $2K + 1$ offsets, $K = \lceil \max a_e / \Delta x \rceil$, so the cost per
 member is $O((n_\mathrm{window} + 2K) (2K + 1))$, independent of the lead-in's length; where
@@ -109,17 +111,35 @@ def check_bounds(bounds: dict, p) -> tuple:
     return tuple(sorted(out))
 
 
+def cam_reach(a_max: float, b_min: float, c_max: float, rise: float) -> float:
+    r"""Farthest distance (m) at which a cam lifts off a flat road next to an obstacle `rise` (m) higher.
+
+    A cam whose lowest point is a distance $d$ from a sample $h$ above the flat level rests on
+    that sample rather than on the flat road when $h + b_e(\sigma(d) - 1) > 0$, i.e.
+    $\sigma(d) > 1 - h/b_e$: $d < a_e\,t^*$, $t^* = (1 - (1 - h/b_e)^{c_e})^{1/c_e}$ ($t^* = 1$
+    for $h \ge b_e$). $t^*$ grows with $h/b_e$ and with $c_e$, so the largest cam length, the
+    smallest height and the largest order of the bounds give the bound's reach.
+    """
+    r = min(max(rise, 0.0) / b_min, 1.0)
+    return a_max * (1.0 - (1.0 - r) ** c_max) ** (1.0 / c_max)
+
+
 def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
     """The window of `profile` the cams can change, for the largest cams `bounds` allow.
 
+    Beyond the window's ends no cam the bounds allow lifts off the flat road (`cam_reach`,
+    with the profile's whole height range as the rise), widened by half the largest spacing.
     With ratio bounds the cam spacing follows the member's deflection, so the window allows
-    the largest spacing there is (the tyre's diameter, `apply_ratios`' cap)."""
-    from .rigid_ring_ratios import RATIO_NAMES
+    the largest spacing there is (the tyre's radius, `rigid_ring_ratios.apply_ratios`' cap)."""
+    from .rigid_ring_ratios import L_S_MAX_OVER_R0, RATIO_NAMES
 
+    lo = {n: v for n, v, _ in bounds}
     b = {n: hi for n, _, hi in bounds}
     r0 = float(p.r_free)
     a_max = max(b.get("a_e", float(p.a_e)), b.get("ellips_length", 0.0) * r0, float(p.a_e))
-    l_max = 2.0 * r0 if set(b) & set(RATIO_NAMES) else max(b.get("l_s", float(p.l_s)), float(p.l_s))
+    l_max = L_S_MAX_OVER_R0 * r0 if set(b) & set(RATIO_NAMES) else max(b.get("l_s", float(p.l_s)), float(p.l_s))
+    b_min = min(lo.get("b_e", float(p.b_e)), lo.get("ellips_height", math.inf) * r0, float(p.b_e))
+    c_max = max(b.get("c_e", float(p.c_e)), b.get("ellips_order", 0.0), float(p.c_e))
     dx = profile.dx
     z = np.asarray(profile.z)
     n = z.size
@@ -127,7 +147,8 @@ def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
     busy = np.nonzero(np.diff(z) != 0)[0]
     if busy.size == 0:  # a flat road: nothing to rebuild (an empty window would not compile; keep 2 samples)
         return GeometryWindow(0, min(2, n), K, bounds)
-    reach = int(math.ceil((a_max + 0.5 * l_max) / dx)) + 4
+    lift = cam_reach(a_max, b_min, c_max, float(z.max() - z.min()))
+    reach = int(math.ceil((lift + 0.5 * l_max) / dx)) + 4
     i0, i1 = max(0, int(busy.min()) - reach), min(n, int(busy.max()) + 2 + reach)
     runs = CamRuns.of(z[i0:i1])
     return GeometryWindow(i0, i1, K, bounds, runs if 2 * runs.count < 2 * K + 1 else None)

@@ -14,8 +14,8 @@ The rigid ring's cams and contact half length are lengths that change with the l
 
 $\rho$ is the model's own static deflection at the test's load (`rigid_ring.static_deflection`:
 the sidewall, residual and contact springs in series, with the parameters of the call, so
-a softer fitted tyre has a longer patch). $l_s$ is capped at the tyre's diameter
-(`rigid_ring_geometry.check_bounds`' rule).
+a softer fitted tyre has a longer patch). $l_s$ is capped at the unloaded radius
+(`L_S_MAX_OVER_R0`).
 
 **Defaults** of a tyre (`ratios_of`): the first four from its cams ($a_e/R_0$, ..., $l_s/a$);
 the TNO tyre's $q_{ra}$ are its .tir's (with the model's $\rho$, which includes the contact
@@ -40,6 +40,9 @@ from .rigid_ring_geometry import MAX_CAM_LENGTH
 
 #: The dimensionless geometry names, in the order of a .tir's [CONTACT_PATCH].
 RATIO_NAMES = ("ellips_length", "ellips_height", "ellips_order", "ellips_shift", "q_ra1", "q_ra2")
+#: The cam spacing built from the ratios is at most this many unloaded radii (a contact patch
+#: is a fraction of the radius; the cap bounds the window the cams are rebuilt in).
+L_S_MAX_OVER_R0 = 1.0
 #: The .tir keys they stand for.
 TIR_KEYS = {"ellips_length": "ELLIPS_LENGTH", "ellips_height": "ELLIPS_HEIGHT", "ellips_order": "ELLIPS_ORDER",
             "ellips_shift": "ELLIPS_SHIFT", "q_ra1": "Q_RA1", "q_ra2": "Q_RA2"}
@@ -73,7 +76,7 @@ def apply_ratios(p, load, ratios: dict):
     Traceable: the ratios, the parameters and the load may be JAX values."""
     r0 = p.r_free
     a = contact_half_length(p, load, ratios["q_ra1"], ratios["q_ra2"])
-    l_s = jnp.minimum(ratios["ellips_shift"] * a, 2.0 * r0)
+    l_s = jnp.minimum(ratios["ellips_shift"] * a, L_S_MAX_OVER_R0 * r0)
     return p.replace(a_e=ratios["ellips_length"] * r0, b_e=ratios["ellips_height"] * r0,
                      c_e=ratios["ellips_order"], l_s=l_s, a_half=a)
 
@@ -84,17 +87,18 @@ Q_RA_MAX_FROM_ZERO = 2.0
 
 
 def default_bounds(name: str, value: float) -> tuple[float, float]:
-    """Search bounds around `value`: the cam length and height within a factor 2 (the length at
-    most `MAX_CAM_LENGTH`), the order 1.1 .. 4, the shift and the q_ra within a factor 3; a q_ra
+    """Search bounds around `value`: the cam length 0.5 .. 1.5 times (at most `MAX_CAM_LENGTH`),
+    the height within a factor 2, the order 1.1 .. 3 (MF-Swift's TNO tyre: 1.53), the shift and
+    the q_ra within a factor 3; a q_ra
     of 0 (the term absent) in 0 .. `Q_RA_MAX_FROM_ZERO`, searched linearly
     (`identify.LINEAR_FROM_ZERO`)."""
     v = float(value)
     if name == "ellips_length":
-        return 0.5 * v, min(2.0 * v, MAX_CAM_LENGTH)
+        return 0.5 * v, min(1.5 * v, MAX_CAM_LENGTH)
     if name == "ellips_height":
         return 0.5 * v, 2.0 * v
     if name == "ellips_order":
-        return min(1.1, v), max(4.0, v)
+        return min(1.1, v), max(3.0, v)
     if name in ("q_ra1", "q_ra2") and v == 0:  # a term the tyre's law lacks: a linear coordinate from 0
         return 0.0, Q_RA_MAX_FROM_ZERO
     if name in ("ellips_shift", "q_ra1", "q_ra2"):
