@@ -17,8 +17,11 @@ $(STAMP): requirements.lock pyproject.toml
 	touch $(STAMP)
 
 # The main job: identify RRT10 against the flexible ring reference cleat set (data/flexring,
-# made by data/make_flexring_reference.py): 3 speeds x 2 loads, one fit.
+# made by data/make_flexring_reference.py): 3 speeds x 2 loads, one fit of the ten couplings and
+# the enveloping geometry in MF-Swift's dimensionless form; the held-out 30 km/h, 4900 N test
+# (data/flexring_holdout) is simulated with the result and reported, not fitted.
 REF = data/flexring
+GEOMETRY = ellips_length,ellips_height,ellips_order,ellips_shift,q_ra1
 demo: install
 	$(BIN)/jaxtyre fit --model rrt10 --tyre frey_ps2 --rig fixed-axle --road cleat \
 	    --measured $(REF)/cleat_10kmh_5778N.csv@speed=10,load=5778 \
@@ -27,7 +30,10 @@ demo: install
 	    --measured $(REF)/cleat_10kmh_4000N.csv@speed=10,load=4000 \
 	    --measured $(REF)/cleat_20kmh_4000N.csv@speed=20,load=4000 \
 	    --measured $(REF)/cleat_40kmh_4000N.csv@speed=40,load=4000 \
-	    --population 128 --generations 40 --refine-steps 100 --seed 0 --out out/demo
+	    --validate data/flexring_holdout/cleat_30kmh_4900N.csv@speed=30,load=4900 \
+	    --free k_x,c_x,k_z,c_z,k_theta,c_theta,k_vr,c_vr,k_cr,c_cr,$(GEOMETRY) --loss trace \
+	    --population 128 --generations 60 --std0 0.1 --restart-after 8 --refine-steps 0 --seed 0 \
+	    --out out/demo
 	@echo "wrote out/demo/fitted.toml, history.csv, summary.json, fit.png"
 
 test: install

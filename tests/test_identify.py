@@ -112,7 +112,9 @@ def _fit_args(meas, out, *extra):
 
 def test_fit_command_lowers_the_loss_and_writes_a_loadable_file(measured, tmp_path):
     out = tmp_path / "fit"
-    assert main(_fit_args(measured["noisy"], out)) == 0
+    # the fitted test again as a held-out one: one plain simulation of the result (not the
+    # population evaluator) must give the same NRMSE
+    assert main(_fit_args(measured["noisy"], out, "--validate", measured["noisy"])) == 0
     for f in ("fitted.toml", "history.csv", "summary.json", "fit.png"):
         assert (out / f).is_file(), f
     s = json.loads((out / "summary.json").read_text())
@@ -120,6 +122,9 @@ def test_fit_command_lowers_the_loss_and_writes_a_loadable_file(measured, tmp_pa
     assert s["evaluations"] >= 8 * 2
     assert {"loss_initial", "loss_final", "evaluations", "wall_s"} <= set(s)
     assert s["tests"][0]["features_measured"]["Fz_max"] > 5778
+    (v,) = s["validation"]
+    assert v["nrmse_Fz"] == pytest.approx(s["tests"][0]["nrmse_Fz"], rel=1e-9)
+    assert v["nrmse_Fx"] == pytest.approx(s["tests"][0]["nrmse_Fx"], rel=1e-9)
     # the fitted file is a complete tyre: simulate can run it as --tyre FILE
     sim = tmp_path / "sim"
     assert main(["simulate", "--tyre", str(out / "fitted.toml"), "--out", str(sim), "--duration", "0.3",
