@@ -205,8 +205,9 @@ def load_bounds(path: str) -> dict:
             a, b = float(v[0]), float(v[1])
         except OverflowError:
             raise ValueError(f"--bounds {path}: {n}: an integer beyond the float range; the bounds must be finite") from None
-        if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
-            raise ValueError(f"--bounds {path}: {n} = [{a:g}, {b:g}] must satisfy 0 < lower < upper")
+        if not (np.isfinite(a) and np.isfinite(b) and (0 <= a < b if n in LINEAR_FROM_ZERO else 0 < a < b)):
+            rule = "0 <= lower < upper" if n in LINEAR_FROM_ZERO else "0 < lower < upper"
+            raise ValueError(f"--bounds {path}: {n} = [{a:g}, {b:g}] must satisfy {rule}")
         out[n] = (a, b)
     return out
 

@@ -176,3 +176,26 @@ def test_bad_geometry_bounds(bounds, word):
 
     with pytest.raises(ValueError, match=word):
         RigidRingModel(RRT10).build(SCN, geometry=bounds)
+
+
+@pytest.mark.parametrize("extra, word", [
+    (["--free", "k_z,ellips_order", "--bounds", "B:ellips_order = [0.8, 3.0]"], "must be > 1"),
+    (["--free", "k_z,ellips_length", "--bounds", "B:ellips_length = [0.5, 3.5]"], "unloaded radii"),
+    (["--free", "k_z,ellips_shift", "--bounds", "B:ellips_shift = [-1.0, 2.0]"], "lower"),
+    (["--free", "k_z,ellips_lenght"], "ellips_lenght"),
+])
+def test_fit_refuses_bad_geometry_with_one_line(tmp_path, extra, word):
+    from helpers import synthetic_rrt7_test
+
+    meas = synthetic_rrt7_test(tmp_path)
+    args = []
+    for a in extra:
+        if a.startswith("B:"):
+            (tmp_path / "b.toml").write_text(a[2:] + "\n")
+            a = tmp_path / "b.toml"
+        args.append(a)
+    rc, out, err = cli("fit", "--measured", meas, *args, "--population", 4, "--generations", 1,
+                       "--out", tmp_path / "fit", "--no-progress")
+    assert rc == 2, err
+    assert word in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "fit").exists()
