@@ -230,6 +230,8 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--refine-patience", type=int, default=10,
                    help="stop the refinement after this many steps in which the best smooth loss fell by "
                         "less than 0.1 %% (0: run every step; default 10)")
+    p.add_argument("--refine-starts", type=int, default=4,
+                   help="refinement starts: the search's best and this many - 1 draws near it, in one vmapped call")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--design", type=int, default=None,
                    help="generations of a Latin-hypercube start over the free geometry ratios' bounds before "
@@ -285,7 +287,7 @@ def cmd_fit(a) -> int:
                       bounds=load_bounds(a.bounds) if a.bounds else None, population=a.population,
                       generations=a.generations, refine_steps=a.refine_steps,
                       refine_patience=a.refine_patience, seed=a.seed, design=a.design,
-                      restart_after=a.restart_after, std0=a.std0,
+                      restart_after=a.restart_after, std0=a.std0, n_starts=a.refine_starts,
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
                       progress=not a.no_progress and distributed.is_main(),

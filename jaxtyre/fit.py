@@ -199,6 +199,7 @@ def check_counts(opts: FitOptions) -> None:
     if opts.design is not None:
         _positive_int("design", opts.design, 0, max(opts.generations, 0))
     _positive_int("restart-after", opts.restart_after, 0)
+    _positive_int("refine-starts", opts.n_starts, 1, 1024)
     if isinstance(opts.std0, bool) or not isinstance(opts.std0, (int, float)) or not (math.isfinite(opts.std0)
                                                                                       and 0 < opts.std0 <= 1):
         raise ValueError(f"--std0 = {opts.std0!r} must be a number in (0, 1]")
