@@ -323,11 +323,18 @@ def _write_fit(a, r, t0) -> None:
         write_json(os.path.join(out, "summary.json"), s)
     print(f"fit {a.model}: loss {s['loss_initial']:.4g} -> {s['loss_search']:.4g} (search) -> {s['loss_final']:.4g}; "
           f"{s['evaluations']} evaluations, {s['wall_s']:.1f} s -> {out}")
+    def line(t):
+        text = f"NRMSE Fx {100 * t['nrmse_Fx']:.1f} %, Fz {100 * t['nrmse_Fz']:.1f} %"
+        off = t.get("steady_offset_N") or {}
+        if off.get("Fx") or off.get("Fz"):
+            text += (f" from the steady lead-in (shifted {off['Fx']:+.1f} N, {off['Fz']:+.1f} N; as recorded: "
+                     f"Fx {100 * t['nrmse_Fx_raw']:.1f} %, Fz {100 * t['nrmse_Fz_raw']:.1f} %)")
+        return text
+
     for t in s["tests"]:
-        print(f"  fitted    {os.path.basename(t['file'])}: NRMSE Fx {100 * t['nrmse_Fx']:.1f} %, Fz {100 * t['nrmse_Fz']:.1f} %")
+        print(f"  fitted    {os.path.basename(t['file'])}: {line(t)}")
     for t in s.get("validation") or ():
-        print(f"  held out  {os.path.basename(t['file'])} ({t['speed_kmh']:g} km/h, {t['load_N']:g} N): "
-              f"NRMSE Fx {100 * t['nrmse_Fx']:.1f} %, Fz {100 * t['nrmse_Fz']:.1f} %")
+        print(f"  held out  {os.path.basename(t['file'])} ({t['speed_kmh']:g} km/h, {t['load_N']:g} N): {line(t)}")
 
 
 def _add_modes_args(p: argparse.ArgumentParser) -> None:

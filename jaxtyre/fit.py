@@ -161,7 +161,7 @@ def build_tests(opts: FitOptions, args=None, flag: str = "--measured"):
         path, own = parse_measured_arg(arg)
         data = read_measured(path)
         b = build_for_fit(test_scenario(opts.scenario, data["t_s"], own, f"{flag} {arg}"), opts.free, opts.bounds)
-        tests.append(build_test(path, b, data["t_s"], data["Fx_N"], data["Fz_N"]))
+        tests.append(build_test(path, b, data["t_s"], data["Fx_N"], data["Fz_N"], own.get("steady")))
     if not tests and args is None:
         raise ValueError("--measured: at least one measured test is needed")
     return tests
@@ -177,7 +177,10 @@ def validate(tests, space, u) -> list[dict]:
         tg = t.target
         fx, fz = (np.interp(np.asarray(tg.t), np.asarray(tr.t), np.asarray(c)) for c in (tr.Fx, tr.Fz))
         out.append({"file": t.name, "speed_kmh": t.built.scenario.speed_kmh, "load_N": t.built.scenario.load,
-                    "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz), "ok": bool(tr.ok)})
+                    "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz), "ok": bool(tr.ok),
+                    "steady_offset_N": {"Fx": t.offset[0], "Fz": t.offset[1]},
+                    "nrmse_Fx_raw": nrmse(fx, np.asarray(tg.fx) - t.offset[0]),
+                    "nrmse_Fz_raw": nrmse(fz, np.asarray(tg.fz) - t.offset[1])})
     return out
 
 
@@ -302,6 +305,9 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
             "features_measured": feat.as_dict(v_m, tm), "features_fitted": feat.as_dict(v_f, tf),
             "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz),
             "nrmse_Fx_initial": nrmse(fx0, tg.fx), "nrmse_Fz_initial": nrmse(fz0, tg.fz),
+            "steady_offset_N": {"Fx": t.offset[0], "Fz": t.offset[1]},
+            "nrmse_Fx_raw": nrmse(fx, np.asarray(tg.fx) - t.offset[0]),
+            "nrmse_Fz_raw": nrmse(fz, np.asarray(tg.fz) - t.offset[1]),
             "ok": bool(ok),
             "trace": {"t_s": np.asarray(tg.t), "Fx_meas": np.asarray(tg.fx), "Fz_meas": np.asarray(tg.fz),
                       "Fx_fit": np.asarray(fx), "Fz_fit": np.asarray(fz)},
@@ -384,7 +390,7 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
         unknown_to_b = set(free or ()) - set(b.model.param_names())  # e.g. cams b was built without
         same = scn == b.scenario and not unknown_to_b
         bm = b if same else build_for_fit(scn, tuple(free) if free is not None else b.model.default_free(), bounds)
-        tests.append(build_test(m.name, bm, m.t, m.Fx, m.Fz))
+        tests.append(build_test(m.name, bm, m.t, m.Fx, m.Fz, own.get("steady")))
     free = tuple(b.model.default_free() if free is None else free)
     opts = FitOptions(measured=tuple(m.name for m in measurements), scenario=b.scenario, free=free, bounds=bounds,
                       population=population, generations=generations, refine_steps=refine_steps, seed=seed,

@@ -221,6 +221,7 @@ class Test:
     name: str
     built: object  # model.Built
     target: Target
+    offset: tuple = (0.0, 0.0)  # (dFx, dFz) N added to the measurement (`measurement.steady_offsets`)
 
     def forces(self, p, forward_mode: bool = False):
         """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag."""
@@ -637,9 +638,15 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
     return RefineResult(best_u, best_exact, history, evaluations, best_aux, stopped)
 
 
-def build_test(name: str, built, t, fx, fz) -> Test:
-    """A `Test` from a built scenario and the measured samples."""
+def build_test(name: str, built, t, fx, fz, steady: Optional[float] = None) -> Test:
+    """A `Test` from a built scenario and the measured samples; `steady` (s): compare from the
+    settled lead-in before it (`measurement.steady_offsets`)."""
     from .features import windows
+    from .measurement import steady_offsets
 
+    offset = (0.0, 0.0)
+    if steady is not None:
+        offset = steady_offsets(t, fx, fz, float(steady), float(built.scenario.load), f"test {name}")
+        fx, fz = np.asarray(fx, float) + offset[0], np.asarray(fz, float) + offset[1]
     win = windows(t, built.feature_road, built.x_start, built.speed)
-    return Test(name, built, make_target(t, fx, fz, win))
+    return Test(name, built, make_target(t, fx, fz, win), offset)

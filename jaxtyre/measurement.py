@@ -21,8 +21,27 @@ REQUIRED = ("t_s", "Fx_N", "Fz_N")
 TEST_OPTIONS = {
     "speed": float, "load": float, "rig": str, "road": str, "duration": float, "t_obstacle": float,
     "height": float, "length": float, "bevel": float, "depth": float, "width": float,
-    "period": float, "count": int,
+    "period": float, "count": int, "steady": float,
 }
+
+
+def steady_offsets(t, fx, fz, steady_s: float, load: float, where: str) -> tuple[float, float]:
+    r"""The shifts `(dFx, dFz)` (N) that move a test's settled lead-in to the model's free-rolling state.
+
+    `steady_s` (s): the samples with $t < t_s$ are the steady rolling before the obstacle. The
+    rigid ring rolls there with $F_x = 0$ (it has no rolling resistance) and $F_z$ = the test's
+    static load (its axle height is set for it); a rig (or the flexible ring) shows a rolling
+    resistance and a few tenths of a percent more $F_z$. Adding $dF_x = -\overline{F_x}$ and
+    $dF_z = \text{load} - \overline{F_z}$ (means over the lead-in) compares the response to the
+    obstacle from the same steady state. Rules: $t_s$ inside the record, >= 10 samples before it.
+    """
+    t, fx, fz = (np.asarray(a, dtype=float) for a in (t, fx, fz))
+    if not (np.isfinite(steady_s) and t[0] < steady_s < t[-1]):
+        raise ValueError(f"{where}: steady = {steady_s:g} s must lie inside the record ({t[0]:g} .. {t[-1]:g} s)")
+    m = t < steady_s
+    if m.sum() < 10:
+        raise ValueError(f"{where}: steady = {steady_s:g} s leaves {int(m.sum())} samples before it; at least 10 are needed")
+    return -float(np.mean(fx[m])), float(load) - float(np.mean(fz[m]))
 
 
 def _cell(text: str, limit: int = 40) -> str:

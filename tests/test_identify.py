@@ -226,3 +226,20 @@ def test_fit_cam_bounds_outside_their_physical_range(measured, tmp_path, capsys,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and word in err[0] and "Traceback" not in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+def test_steady_offsets_move_the_lead_in_to_the_free_rolling_state():
+    """A record whose lead-in sits at Fx = -60 N and Fz = load + 30 N (rolling resistance and the
+    rolling load of a rig), with a pulse after it: the shifts are +60 N and -30 N exactly, and the
+    pulse is untouched by the choice of the lead-in's end."""
+    from jaxtyre.measurement import steady_offsets
+
+    t = np.arange(0, 0.5, 5e-4)
+    pulse = np.where((t > 0.2) & (t < 0.3), 1000.0 * np.sin(np.pi * (t - 0.2) / 0.1), 0.0)
+    fx, fz = -60.0 + pulse, 5808.0 + pulse
+    for end in (0.1, 0.15, 0.2):
+        assert steady_offsets(t, fx, fz, end, 5778.0, "t") == pytest.approx((60.0, -30.0), abs=1e-9)
+    with pytest.raises(ValueError, match="inside the record"):
+        steady_offsets(t, fx, fz, 0.6, 5778.0, "t")
+    with pytest.raises(ValueError, match="at least 10"):
+        steady_offsets(t, fx, fz, 0.002, 5778.0, "t")
