@@ -19,31 +19,53 @@ after 0.25-0.35 s and below 1 N after 0.3-0.45 s (runs with a 0.9 s lead-in). So
 simulated for `LEAD_IN_S` = 0.5 s more, the cleat `LEAD_IN_S` later, and only the samples
 from `LEAD_IN_S` on are written, `t_s` shifted by -`LEAD_IN_S` (the files run 0 .. 0.5 s,
 the cleat at 0.25 s) and `x_m` the distance the wheel centre has travelled since the first
-written sample. What remains on the flat lead-in is a steady ripple at the frequency of the
-belt's segments passing the contact, V / (2 pi r_belt / segments) (134 Hz at 10 km/h,
+written sample. What remains on the flat lead-in of each run is a steady ripple at the frequency of
+the belt's segments passing the contact, V / (2 pi r_belt / segments) (134 Hz at 10 km/h,
 537 Hz at 40 km/h): +-11..13 N in Fx at 10 km/h, below 2 N in Fx elsewhere, 2-5 N in Fz;
-its harmonics above 1000 Hz show aliased (<= 1.2 N), block passing (its 5th harmonic)
-<= 0.3 N. It is a property of the 100-segment ring and is left in (no filter: the samples
-are the model's point values, as `jaxtyre simulate` writes them; the cleat response has no
-content above 1000 Hz worth an anti-aliasing filter: at 40 km/h its 2000 Hz samples are
-within 8 N of its 20 kHz peaks). Rolling, the fixed axle (set at the height that carries
-the load in the static solve) carries 0.2-0.7 % more than the nominal load (5801 N at
-10 km/h, 5815 N at 40 km/h for 5778 N).
+the phase average below cancels it in the files but for its harmonics 16, 32, ... (the
+files' lead-in ripple at the segment frequency is at most 0.1 N). No filter: the samples are the
+mean of the runs' point values as `jaxtyre simulate` writes them (the cleat response has no
+content above 1000 Hz worth an anti-aliasing filter: at 40 km/h a run's 2000 Hz samples are
+within 8 N of its 20 kHz peaks). Rolling, the fixed axle (set at the height that carries the
+load in the static solve) carries 0.2-0.7 % more than the nominal load (5801 N at 10 km/h,
+5815 N at 40 km/h for 5778 N, run 0).
 
-The cleat response of the 100-segment ring depends on where its segments are when the
-cleat arrives (20.7 mm segments, a 19 mm cleat): at 40 km/h and 5778 N the Fx maximum is
-1617, 1407 and 1253 N and the Fz maximum 7259, 7428 and 7420 N for the cleat reached
-0, 1/4 and 1/2 of a segment passing later. The lead-in length sets that phase too, so the
-40 km/h peaks differ from the set's previous version (unsettled, 0.25 s lead-in) by more
-than its lead-in did.
+**Segment-phase average.** A real tyre has no segments, but the 100-segment ring's cleat
+response depends on where its segments (20.7 mm, 5 blocks each; the cleat 19 mm) are when
+the cleat arrives. So each file is the mean, sample by sample (`Fx_N`, `Fz_N`, `Fz_road_N`),
+of `N_PHASE` = 16 runs k = 0..15 that differ only in that phase: run k starts from the
+steady-rolling static shape solved with the rim, and the belt on it, turned forward by
+theta = k/16 of a segment angle (2 pi / 100), `static_solve(..., theta=)`, and otherwise
+is run 0 (the same build, road, rig, step and compiled solve; the cleat at the same time and
+place, so the written samples stay at t = 0, 0.0005, ... s with the cleat at 0.25 s), as if the
+cleat came k/16 of a segment passing (2 pi r_belt / 100 / V) later. Run 0 is the `jaxtyre simulate`
+run as it is, the set's previous version of each file (bitwise at 40 km/h, 5778 N; the same
+peaks in all 7); a turn by a whole segment reproduces it within 2e-7 N (10 and 40 km/h,
+5778 N). The phase spread (max - min over the 16 runs) is 238-837 N in the
+Fx maximum, 203-411 N in the Fx minimum and 71-251 N in the Fz maximum (every file's header
+lists the 16 values), not only at 40 km/h: at 40 km/h, 5778 N Fx max 1010 .. 1617 N, Fx min
+-1175 .. -949 N, Fz max 7236 .. 7454 N; at 10 km/h, 5778 N 710 .. 1191, -1003 .. -800,
+6892 .. 6952 N. Against run 0 alone the mean moves the peaks by up to -341 N (Fx max at
+40 km/h, 5778 N: 1617 -> 1276 N), +219 N (Fx min there, -1175 -> -956 N) and +117 N (Fz max at
+40 km/h, 4000 N: 5449 -> 5566 N). The phase dependence is rough, not a sinusoid: over 16 phases
+its largest harmonics are the 5th (the blocks, a fifth of a segment) and the 4th, up to 250 and
+180 N in Fx at a sample, so a
+4-run average (k/4) leaves up to 250 N in Fx and 65 N in Fz at a sample (its Fx max at
+40 km/h, 5778 N is 1138 .. 1361 N depending on which 4 phases) and an 8-run one up to 68 N and
+15 N; the 16-run mean is within 17 N (Fx) and 8 N (Fz) at every sample of a 32-run mean, and
+its peaks within 10 N (measured at 10 and 40 km/h, 5778 N). Each run's fixed axle is set where
+its own start carries the load, so the runs' rolling loads differ by up to 13 N (the standing
+ring's stiffness depends on the phase; static deflections differ by up to 0.05 mm).
 
-Every file starts with `#` lines: how the same trace is made with `jaxtyre simulate` (the
-samples from `LEAD_IN_S` on of that command's run, time shifted), the lead-in's Fx and Fz
-(t < 0.15 s) and their ripple, the model's discretisation, step and static facts, its
+Every file starts with `#` lines: the rule that forms its runs (run 0 is a `jaxtyre simulate`
+command, whose samples from `LEAD_IN_S` on are taken, time shifted), the phase spread (each
+run's Fx max, Fx min and Fz max) and the mean's peaks against run 0's, the lead-in's Fx and
+Fz (t < 0.15 s) and their ripple, the model's discretisation, step and static facts, its
 parameters. Each folder's `index.csv` lists its files with their
-`--measured FILE@speed=..,load=..` options.
+`--measured FILE@speed=..,load=..` options and run 0's command.
 
-Run: .venv/bin/python data/make_flexring_reference.py   (about 3 minutes on 2 cores)
+Run: .venv/bin/python data/make_flexring_reference.py   (390-580 s on 2 cores shared with
+another job: 7 builds and 112 runs; STATS_JSON=FILE also writes the measured spreads to FILE)
 """
 
 from __future__ import annotations
@@ -58,8 +80,13 @@ import time
 
 import numpy as np
 
+import equinox as eqx
+
 import jaxtyre  # noqa: F401
-from jaxtyre.scenario import Scenario, simulate, trace_features
+from jaxtyre.flexring_sim import rolling_start
+from jaxtyre.models.flexring_model import FlexStart
+from jaxtyre.models.flexring_static import static_solve
+from jaxtyre.scenario import Scenario, simulate, trace_columns, trace_features
 
 SPEEDS_KMH = (10.0, 20.0, 40.0)
 LOADS_N = (4000.0, 5778.0)
@@ -70,10 +97,13 @@ SAMPLE_RATE = 2000.0
 LEAD_IN_S = 0.5  # s, simulated before the recorded window and not written (the tyre settles)
 LEAD_IN_CHECK_S = 0.15  # s, the recorded flat lead-in summarised in the header
 SEGMENTS, BLOCKS = 100, 5
+N_PHASE = 16  # runs per file, the belt turned by k / N_PHASE of a segment (k = 0 .. N_PHASE - 1), averaged
 HERE = os.path.dirname(os.path.abspath(__file__))
 OUT = os.path.join(HERE, "flexring")
 OUT_HOLDOUT = os.path.join(HERE, "flexring_holdout")
 COLUMNS = ("t_s", "x_m", "Fx_N", "Fz_N", "Fz_road_N")
+AVERAGED = ("Fx_N", "Fz_N", "Fz_road_N")
+PEAKS = (("Fx max", "Fx_max_N"), ("Fx min", "Fx_min_N"), ("Fz max", "Fz_max_N"))
 
 
 def file_name(speed: float, load: float) -> str:
@@ -81,16 +111,23 @@ def file_name(speed: float, load: float) -> str:
 
 
 def command(speed: float, load: float) -> str:
-    """The `jaxtyre simulate` run whose samples from `LEAD_IN_S` on are the file."""
+    """The `jaxtyre simulate` run whose samples from `LEAD_IN_S` on are run 0 of the file."""
     return (f"jaxtyre simulate --model flexring --tyre frey_ps2 --rig fixed-axle --road cleat "
             f"--speed {speed:g} --load {load:g} --duration {DURATION_S + LEAD_IN_S:g} "
             f"--t-obstacle {T_OBSTACLE_S + LEAD_IN_S:g} --sample-rate {SAMPLE_RATE:g} "
             f"--segments {SEGMENTS} --blocks {BLOCKS}")
 
 
-def same_trace(speed: float, load: float) -> str:
-    return (f"the samples from {LEAD_IN_S:g} s on of `{command(speed, load)}`, "
-            f"t_s shifted by -{LEAD_IN_S:g} s and x_m measured from there")
+def same_trace(speed: float, load: float, t_seg: float) -> str:
+    return (f"the phase average: the mean of {N_PHASE} runs with the belt's segment phase shifted by "
+            f"k/{N_PHASE} of a segment (k = 0..{N_PHASE - 1}), {', '.join(AVERAGED)} averaged sample by sample; "
+            f"run k: the samples from {LEAD_IN_S:g} s on of `{command(speed, load)}`, "
+            f"t_s shifted by -{LEAD_IN_S:g} s and x_m measured from there, its start (the steady-rolling static "
+            f"shape, the axle height carrying the load) solved with the rim and belt turned forward by "
+            f"theta = k/{N_PHASE} x 2 pi/{SEGMENTS} rad (run 0 is that command's run as it is; runs 1..{N_PHASE - 1} "
+            f"are the same build with the start of static_solve(..., theta=), data/make_flexring_reference.py's "
+            f"phase_runs), so the cleat meets the belt k/{N_PHASE} of a segment passing "
+            f"(2 pi r_belt / {SEGMENTS} / V = {1e3 * t_seg:.4g} ms) later")
 
 
 def ripple(t, y, f):
@@ -100,37 +137,94 @@ def ripple(t, y, f):
     return float(math.hypot(c[2], c[3]))
 
 
-def make_one(speed: float, load: float, out_dir: str) -> dict:
+def phase_runs(speed: float, load: float):
+    """The `N_PHASE` full runs (trace columns, 0 .. `DURATION_S` + `LEAD_IN_S`), run 0's summary, the starts' info.
+
+    Run 0 is `jaxtyre simulate`'s run (`simulate`, the same path); run k restarts the same
+    build (same road, rig, step, compiled solve) from the steady-rolling static shape solved
+    with the rim at theta = k / N_PHASE of a segment angle: the belt's segments stand k/N_PHASE
+    of a segment further on at every moment, as if the cleat came that much of a segment
+    passing later, while the cleat is met at the same time and place.
+    """
     scn = Scenario(model="flexring", tyre="frey_ps2", rig="fixed-axle", road="cleat", speed_kmh=speed,
                    load=load, duration=DURATION_S + LEAD_IN_S, t_obstacle=T_OBSTACLE_S + LEAD_IN_S,
                    sample_rate=SAMPLE_RATE, segments=SEGMENTS, blocks=BLOCKS)
-    full, summary, _ = simulate(scn)  # the same path as `jaxtyre simulate`
+    full, summary, b = simulate(scn)  # the same path as `jaxtyre simulate`
     if not summary["ok"]:
         raise RuntimeError(f"flexring run at {speed} km/h, {load} N failed")
+    p = b.params
+    spin = scn.speed / p.r_belt  # as the build's start
+    runs = [full]
+    starts = [{"theta_rad": 0.0, "deflection_m": summary["static"]["deflection_m"],
+               "z_axle_m": float(np.asarray(b.extra.q0)[-3])}]
+    for k in range(1, N_PHASE):
+        theta = k / N_PHASE * p.dphi
+        q0, info = static_solve(p, b.road, float(b.rig.load), x_r=float(b.rig.x_start), spin=spin,
+                                z_road=float(b.rig.z_road0), theta=theta)
+        bk = eqx.tree_at(lambda x: x.extra, b, FlexStart(q0, rolling_start(p, q0, scn.speed, spin)))
+        tr = bk()
+        if not bool(tr.ok):
+            raise RuntimeError(f"flexring run at {speed} km/h, {load} N, phase {k}/{N_PHASE} failed")
+        cols = trace_columns(tr, scn.rig)
+        for c in ("t_s", "x_m"):
+            if not np.array_equal(cols[c], full[c]):
+                raise RuntimeError(f"phase {k}: {c} differs from run 0")
+        runs.append(cols)
+        starts.append({"theta_rad": theta, "deflection_m": info["deflection_m"], "z_axle_m": float(np.asarray(q0)[-3])})
+    return runs, summary, starts
+
+
+def make_one(speed: float, load: float, out_dir: str) -> dict:
+    t_start = time.perf_counter()
+    runs, summary, starts = phase_runs(speed, load)
     i0 = int(round(LEAD_IN_S * SAMPLE_RATE))
     t = np.linspace(0.0, DURATION_S, int(round(DURATION_S * SAMPLE_RATE)) + 1)  # the recorded times, exact
+    full = runs[0]
     if not np.allclose(full["t_s"][i0:] - LEAD_IN_S, t, rtol=0.0, atol=1e-9):
         raise RuntimeError("the run's samples are not on the recorded grid")
+    cut = [{c: r[c][i0:] for c in AVERAGED} | {"t_s": t} for r in runs]
     cols = {"t_s": t, "x_m": full["x_m"][i0:] - full["x_m"][i0]}
-    cols.update({c: full[c][i0:] for c in ("Fx_N", "Fz_N", "Fz_road_N")})
+    cols.update({c: np.mean([r[c] for r in cut], axis=0) for c in AVERAGED})
+    per_run = [trace_features(r) for r in cut]
+    f = trace_features(cols)
     p = summary["params"]
     V = speed / 3.6
-    f_seg = V / (2 * math.pi * p["r_belt"] / p["n_seg"])
+    t_seg = (2 * math.pi * p["r_belt"] / p["n_seg"]) / V
+    f_seg = 1.0 / t_seg
     lead = t < LEAD_IN_CHECK_S
     fx, fz = cols["Fx_N"][lead], cols["Fz_N"][lead]
+    rip0 = {c: ripple(t[lead], cut[0][c][lead], f_seg) for c in ("Fx_N", "Fz_N")}
+    mean_lead = [float(np.mean(r["Fz_N"][lead])) for r in cut]
     lead_text = (f"Fx {fx.min():.1f} .. {fx.max():.1f} N (mean {fx.mean():.1f}, +-{ripple(t[lead], fx, f_seg):.1f} N "
                  f"at {f_seg:.1f} Hz), Fz {fz.min():.1f} .. {fz.max():.1f} N (mean {fz.mean():.1f}, "
                  f"+-{ripple(t[lead], fz, f_seg):.1f} N at {f_seg:.1f} Hz)")
+    stats = {}
+    for name, key in PEAKS:
+        v = [r[key] for r in per_run]
+        stats[key] = {"runs": v, "spread": max(v) - min(v), "mean_trace": f[key], "change": f[key] - v[0]}
+    spread_text = "; ".join(
+        f"{name} {min(s['runs']):.1f} .. {max(s['runs']):.1f} N (spread {s['spread']:.1f} N; runs k = 0..{N_PHASE - 1}: "
+        f"{', '.join(f'{x:.1f}' for x in s['runs'])})" for (name, key), s in zip(PEAKS, stats.values()))
+    mean_text = ", ".join(f"{name} {s['mean_trace']:.1f} N ({s['change']:+.1f} N against run 0 alone)"
+                          for (name, key), s in zip(PEAKS, stats.values()))
+    defl = [s["deflection_m"] for s in starts]
     buf = io.StringIO()
     buf.write(f"# flexible ring reference cleat test, made by data/make_flexring_reference.py; "
-              f"the same trace: {same_trace(speed, load)}\n")
-    buf.write(f"# settled lead-in: the first {LEAD_IN_S:g} s of the run (flat road) are not written; over "
-              f"t < {LEAD_IN_CHECK_S:g} s here {lead_text}; the ripple is the belt's {p['n_seg']} segments passing "
-              f"the contact, V / (2 pi r_belt / segments) = {f_seg:.1f} Hz (harmonics above "
-              f"{SAMPLE_RATE / 2:g} Hz aliased), not filtered\n")
+              f"{same_trace(speed, load, t_seg)}\n")
+    buf.write(f"# phase spread, the belt's discretisation artefact that the average removes but for its phase "
+              f"harmonics {N_PHASE}, {2 * N_PHASE}, ... (max - min over the {N_PHASE} runs): {spread_text}; "
+              f"the mean written here: {mean_text}\n")
+    buf.write(f"# settled lead-in: the first {LEAD_IN_S:g} s of each run (flat road) are not written; over "
+              f"t < {LEAD_IN_CHECK_S:g} s here {lead_text}; the belt's {p['n_seg']} segments passing the contact "
+              f"(V / (2 pi r_belt / segments) = {f_seg:.1f} Hz) ripple each run by +-{rip0['Fx_N']:.1f} N in Fx, "
+              f"+-{rip0['Fz_N']:.1f} N in Fz (run 0), which the phase shifts cancel in the mean but for the "
+              f"ripple's harmonics {N_PHASE}, {2 * N_PHASE}, ...; not filtered; the runs' lead-in Fz means "
+              f"{min(mean_lead):.1f} .. {max(mean_lead):.1f} N (each run's axle height carries the load at its "
+              f"start phase)\n")
     buf.write(f"# segments {summary['segments']}, blocks/segment {summary['blocks_per_segment']}, "
-              f"dt {summary['solver']['dt_s']:.6g} s, static deflection {summary['static']['deflection_m']:.6g} m, "
-              f"contact length {summary['static']['contact_length_m']:.6g} m\n")
+              f"dt {summary['solver']['dt_s']:.6g} s, static deflection {defl[0]:.6g} m "
+              f"(runs k = 0..{N_PHASE - 1}: {min(defl):.6g} .. {max(defl):.6g} m), "
+              f"contact length {summary['static']['contact_length_m']:.6g} m (run 0)\n")
     buf.write("# parameters: " + json.dumps(p) + "\n")
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(COLUMNS)
@@ -141,16 +235,17 @@ def make_one(speed: float, load: float, out_dir: str) -> dict:
     with open(tmp, "w") as fh:
         fh.write(buf.getvalue())
     os.replace(tmp, path)
-    f = trace_features(cols)
-    print(f"{file_name(speed, load)}: Fz max {f['Fz_max_N']:.1f} N, Fx {f['Fx_min_N']:.1f} .. {f['Fx_max_N']:.1f} N; "
-          f"lead-in {lead_text}; run {summary['run_s']:.2f} s", file=sys.stderr)
+    print(f"{file_name(speed, load)}: mean Fz max {f['Fz_max_N']:.1f} N, Fx {f['Fx_min_N']:.1f} .. {f['Fx_max_N']:.1f} N; "
+          f"phase spread {spread_text}; mean vs run 0: {mean_text}; lead-in {lead_text}; "
+          f"{time.perf_counter() - t_start:.0f} s", file=sys.stderr)
     return {"file": file_name(speed, load), "speed_kmh": speed, "load_N": load, "command": command(speed, load),
-            "features": f}
+            "features": f, "stats": stats, "lead_fz_means": mean_lead, "deflections": defl}
 
 
 def write_set(out_dir: str, tests) -> None:
     os.makedirs(out_dir, exist_ok=True)
     rows = [make_one(s, l, out_dir) for s, l in tests]
+    STATS.extend(rows)
     rel = os.path.relpath(out_dir, os.path.dirname(HERE))
     with open(os.path.join(out_dir, "index.csv"), "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
@@ -160,10 +255,16 @@ def write_set(out_dir: str, tests) -> None:
                         f"{rel}/{r['file']}@speed={r['speed_kmh']:g},load={r['load_N']:g}", r["command"]])
 
 
+STATS: list = []  # what make_one measured, per file (printed; `STATS_JSON` writes it to a file)
+
+
 def main() -> None:
     t0 = time.perf_counter()
     write_set(OUT, [(s, l) for l in LOADS_N for s in SPEEDS_KMH])
     write_set(OUT_HOLDOUT, HOLDOUT)
+    if os.environ.get("STATS_JSON"):
+        with open(os.environ["STATS_JSON"], "w") as fh:
+            json.dump(STATS, fh, indent=1)
     print(f"wall {time.perf_counter() - t0:.0f} s", file=sys.stderr)
 
 

@@ -1,7 +1,8 @@
 """The flexible ring reference cleat files (`data/flexring/`, `data/flexring_holdout/`) as written.
 
 Read from the CSVs only (no simulation): every file's flat lead-in is settled, its header
-says truthfully which `jaxtyre simulate` run it is cut from, and its index row matches it.
+says truthfully which `jaxtyre simulate` run its run 0 is cut from, that it is the mean of
+`N_PHASE` runs with the belt's segment phase shifted and their spread, and its index row matches it.
 
 Bounds (N), from measuring the set's runs with 0.9 s lead-ins (`data/make_flexring_reference.py`'s
 docstring): after the script's 0.5 s settling lead-in the start transient is below 1 N, and on
@@ -36,8 +37,14 @@ FIRST_MEAN_MAX = {"Fx_N": 1.5, "Fz_N": 1.0}  # N, |mean over FIRST - mean over L
 FIRST_PEAK_MARGIN = {"Fx_N": 2.0, "Fz_N": 1.0}  # N, peak deviation over FIRST beyond LATE's
 FIRST = (0.0, 0.03)  # s
 LATE = (0.05, 0.15)  # s
-SAME_TRACE = re.compile(r"the same trace: the samples from (?P<s>[0-9.]+) s on of `(?P<cmd>jaxtyre simulate [^`]+)`, "
+N_PHASE = 16  # runs averaged per file, the belt's segment phase shifted by k/16 of a segment
+SAME_TRACE = re.compile(r"run k: the samples from (?P<s>[0-9.]+) s on of `(?P<cmd>jaxtyre simulate [^`]+)`, "
                         r"t_s shifted by -(?P<s2>[0-9.]+) s and x_m measured from there")
+PHASE_AVERAGE = re.compile(r"the phase average: the mean of (?P<n>[0-9]+) runs with the belt's segment phase shifted "
+                           r"by k/(?P<d>[0-9]+) of a segment \(k = 0\.\.(?P<kmax>[0-9]+)\), "
+                           r"Fx_N, Fz_N, Fz_road_N averaged sample by sample")
+PHASE_SPREAD = re.compile(r"^# phase spread[^:]*: Fx max [-0-9.]+ \.\. [-0-9.]+ N \(spread (?P<fx_max>[0-9.]+) N; "
+                          r"runs k = 0\.\.(?P<kmax>[0-9]+): (?P<runs>[-0-9., ]+)\)")
 
 
 def _rows():
@@ -97,6 +104,17 @@ def test_header_command_parses(folder, row):
     assert (scn.speed_kmh, scn.load) == (speed, load)
     assert row["file"] == f"cleat_{speed:g}kmh_{load:g}N.csv"
     assert row["command"] == m["cmd"]
+    # the phase average: N_PHASE runs, the belt turned by k/N_PHASE of a segment, and their spread
+    a = PHASE_AVERAGE.search(first_line)
+    assert a, first_line
+    assert (int(a["n"]), int(a["d"]), int(a["kmax"])) == (N_PHASE, N_PHASE, N_PHASE - 1)
+    with open(path) as fh:
+        spread_line = [fh.readline() for _ in range(2)][1]
+    sp = PHASE_SPREAD.search(spread_line)
+    assert sp, spread_line
+    runs = [float(v) for v in sp["runs"].split(",")]
+    assert int(sp["kmax"]) == N_PHASE - 1 and len(runs) == N_PHASE
+    assert float(sp["fx_max"]) == pytest.approx(max(runs) - min(runs), abs=0.11)
     file_arg, opts = parse_measured_arg(row["measured_arg"])
     assert file_arg == f"{folder}/{row['file']}" and opts == {"speed": speed, "load": load}
     # x_m: the distance the wheel centre has travelled since the first sample

@@ -9,7 +9,8 @@ stable step), `flexring_params` / `flexring_tyres` (parameters from the tyre dat
 - **Start**: the steady-rolling shape on the rig. At build time it is found by Newton's
   method in Python (`static_solve`, checked for convergence). Inside the solve it is
   solved again for the parameters and speed of the call: step-limited Newton iterations
-  from the build's shape (translated to the call's start position) until the residual is
+  from the build's shape (translated to the call's start position, at its rim angle: 0 from
+  a build, another from `static_solve(..., theta=)` to turn the belt) until the residual is
   below `NEWTON_TIGHT` of the load (at most `NEWTON_ITERS`), under `stop_gradient`, then one Newton step $y^\* = y - J^{-1} r(y, \theta)$ with $J$
   held constant, which gives the implicit-function derivative
   $\partial y^\*/\partial\theta = -J^{-1}\,\partial r/\partial\theta$ exactly at convergence.
@@ -67,7 +68,7 @@ class FlexStart(eqx.Module):
 
 def _traced_start(p, road, rig, guess):
     """Steady-rolling start for traced parameters and rig (see the module docstring)."""
-    from .flexring import RIM_X, RIM_Z
+    from .flexring import RIM_THETA, RIM_X, RIM_Z
     from .flexring_static import _newton_parts, _pack
 
     n = 2 * p.n_seg
@@ -78,6 +79,7 @@ def _traced_start(p, road, rig, guess):
     y = jnp.concatenate([X.reshape(-1), guess[RIM_Z][None]])
     sg = jax.lax.stop_gradient
     p_, x_, load_, spin_, road_ = sg(p), sg(x_r), sg(rig.load), sg(spin), sg(road)
+    theta = sg(guess[RIM_THETA])  # the guess's rim angle (0 from a build; static_solve(theta=) turns the belt)
 
     tight = NEWTON_TIGHT * jnp.maximum(load_, 1.0)
 
@@ -87,7 +89,7 @@ def _traced_start(p, road, rig, guess):
 
     def body(c):
         y, it, _ = c
-        r, J = _newton_parts(p_, road_, y, x_, load_, spin_)
+        r, J = _newton_parts(p_, road_, y, x_, load_, spin_, theta)
         step = jnp.linalg.solve(J, -r)
         scale = jnp.minimum(1.0, 2e-3 / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
         return y + scale * step, it + 1, jnp.max(jnp.abs(r))
@@ -96,10 +98,10 @@ def _traced_start(p, road, rig, guess):
     # the build's parameters: one or two steps); never differentiated (stop_gradient)
     y, _, _ = jax.lax.while_loop(cond, body, (sg(y), jnp.asarray(0), jnp.asarray(jnp.inf, dtype=y.dtype)))
     y = sg(y)
-    r, J = _newton_parts(p, road, y, x_r, rig.load, spin)
+    r, J = _newton_parts(p, road, y, x_r, rig.load, spin, theta)
     y = y - jnp.linalg.solve(sg(J), r)  # value unchanged at convergence; carries dy/dtheta
     converged = jnp.max(jnp.abs(sg(r))) < NEWTON_TOL * jnp.maximum(sg(rig.load), 1.0) * 10.0
-    q0 = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
+    q0 = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
     return q0, converged
 
 

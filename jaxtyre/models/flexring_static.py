@@ -18,27 +18,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .flexring import RIM_X, RIM_Z, G, circle, masses, n_coords, strains, tyre_forces
+from .flexring import RIM_THETA, RIM_X, RIM_Z, G, circle, masses, n_coords, strains, tyre_forces
 from .flexring_params import FlexRingParams
 
 MAX_NEWTON = 80
 
 
-def _pack(p: FlexRingParams, X, x_r, z_r):
+def _pack(p: FlexRingParams, X, x_r, z_r, theta=0.0):
     q = jnp.zeros(n_coords(p))
     q = q.at[: 2 * p.n_seg].set(X.reshape(-1))
-    return q.at[RIM_X].set(x_r).at[RIM_Z].set(z_r)
+    return q.at[RIM_X].set(x_r).at[RIM_Z].set(z_r).at[RIM_THETA].set(theta)
 
 
 @jax.jit
-def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin):
+def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin, theta=0.0):
     """Residual and Jacobian of the static equations in the unknowns y = (X flat, z_r)."""
     n = 2 * p.n_seg
 
     ps = p.replace(mu0=0.0, ct_block=0.0)  # frictionless: the blocks' tangential force is zero
 
     def residual(y):
-        q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
+        q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
         Q = conservative_forces(ps, road, q)
         X = y[:n].reshape(p.n_seg, 2)
         c = jnp.stack([x_r, y[n]])
@@ -53,20 +53,23 @@ def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin):
 
 
 def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: float = 0.0,
-                 z_road: float = 0.0, deflection_guess: float | None = None):
-    """Static shape under `load` (N): returns `(q, info)`; `q` has the rim at $\\theta = 0$.
+                 z_road: float = 0.0, deflection_guess: float | None = None, theta: float = 0.0):
+    """Static shape under `load` (N): returns `(q, info)`; `q` has the rim at $\\theta$ = `theta` (rad).
+
+    `theta` turns the rim, and the belt's nodes with it, forward: the same tyre with its
+    segments at another phase against the road (a whole segment, `p.dphi`, is the same shape).
 
     Raises ValueError when Newton's method does not converge (residual above 1e-6 of the load).
     """
     n = 2 * p.n_seg
     guess = load / 2e5 if deflection_guess is None else deflection_guess
     z_r = z_road + p.r_free - guess
-    X = circle(p, jnp.array([x_r, z_r]))
+    X = circle(p, jnp.array([x_r, z_r]), theta)
     y = jnp.concatenate([X.reshape(-1), jnp.array([z_r])])
     tol = 1e-6 * max(load, 1.0)
     res_norm = math.inf
     for it in range(MAX_NEWTON):
-        r, J = _newton_parts(p, road, y, x_r, load, spin)
+        r, J = _newton_parts(p, road, y, x_r, load, spin, theta)
         res_norm = float(jnp.max(jnp.abs(r)))
         if res_norm < tol:
             break
@@ -77,7 +80,7 @@ def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: f
     else:
         raise ValueError(f"flexring static solve at load = {load:g} N did not converge "
                          f"(residual {res_norm:.3g} N after {MAX_NEWTON} Newton steps)")
-    q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n])
+    q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
     return q, {"iterations": it, "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
 
 
