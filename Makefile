@@ -18,22 +18,26 @@ $(STAMP): requirements.lock pyproject.toml
 
 # The main job: identify RRT10 against the flexible ring reference cleat set (data/flexring,
 # made by data/make_flexring_reference.py): 3 speeds x 2 loads, one fit of the ten couplings and
-# the enveloping geometry in MF-Swift's dimensionless form; the held-out 30 km/h, 4900 N test
+# the enveloping geometry in MF-Swift's dimensionless form (the cam height is left out: with the
+# length it enters the cleat's response only as b_e / a_e^c_e, docs/results/recovery.md); the
+# held-out 30 km/h, 4900 N test
 # (data/flexring_holdout) is simulated with the result and reported, not fitted.
 REF = data/flexring
-GEOMETRY = ellips_length,ellips_height,ellips_order,ellips_shift,q_ra1
+GEOMETRY = ellips_length,ellips_order,ellips_shift,q_ra1
+# each test from its settled lead-in (t < 0.15 s): the rigid ring has no rolling resistance
+T = steady=0.15
 demo: install
 	$(BIN)/jaxtyre fit --model rrt10 --tyre frey_ps2 --rig fixed-axle --road cleat \
-	    --measured $(REF)/cleat_10kmh_5778N.csv@speed=10,load=5778 \
-	    --measured $(REF)/cleat_20kmh_5778N.csv@speed=20,load=5778 \
-	    --measured $(REF)/cleat_40kmh_5778N.csv@speed=40,load=5778 \
-	    --measured $(REF)/cleat_10kmh_4000N.csv@speed=10,load=4000 \
-	    --measured $(REF)/cleat_20kmh_4000N.csv@speed=20,load=4000 \
-	    --measured $(REF)/cleat_40kmh_4000N.csv@speed=40,load=4000 \
-	    --validate data/flexring_holdout/cleat_30kmh_4900N.csv@speed=30,load=4900 \
+	    --measured $(REF)/cleat_10kmh_5778N.csv@speed=10,load=5778,$(T) \
+	    --measured $(REF)/cleat_20kmh_5778N.csv@speed=20,load=5778,$(T) \
+	    --measured $(REF)/cleat_40kmh_5778N.csv@speed=40,load=5778,$(T) \
+	    --measured $(REF)/cleat_10kmh_4000N.csv@speed=10,load=4000,$(T) \
+	    --measured $(REF)/cleat_20kmh_4000N.csv@speed=20,load=4000,$(T) \
+	    --measured $(REF)/cleat_40kmh_4000N.csv@speed=40,load=4000,$(T) \
+	    --validate data/flexring_holdout/cleat_30kmh_4900N.csv@speed=30,load=4900,$(T) \
 	    --free k_x,c_x,k_z,c_z,k_theta,c_theta,k_vr,c_vr,k_cr,c_cr,$(GEOMETRY) --loss trace \
-	    --population 128 --generations 60 --std0 0.1 --restart-after 8 --refine-steps 0 --seed 0 \
-	    --out out/demo
+	    --population 32 --design 4 --generations 60 --std0 0.02 --restart-after 10 --refine-steps 0 \
+	    --seed 0 --out out/demo
 	@echo "wrote out/demo/fitted.toml, history.csv, summary.json, fit.png"
 
 test: install
