@@ -153,8 +153,11 @@ def test_quarter_car_comparison_on_a_cleat_is_physical():
     s = PQ.dataclasses.replace(s, t_obstacle=0.2, obstacles=("cleat",))
     from jaxtyre.tyres import tyre
 
+    from jaxtyre.models.rigid_ring_ratios import ratios_of
+
     p = tyre("frey_ps2", PQ.LOAD_N)
-    fits = {"rrt8": {n: float(getattr(p, n)) * 1.1 for n in PF.free_names("rrt8")}}
+    values = {**p.to_dict(), **ratios_of(p, PQ.LOAD_N, "frey_ps2"), "q_ra1": 0.5}  # couplings and geometry
+    fits = {"rrt8": {n: float(values[n]) * 1.1 for n in PF.free_names("rrt8")}}
     c = PQ.compute(s, fits=fits)
     ob = c["obstacles"]["cleat"]
     assert c["labels"] == ["rrt8", "rrt10_start"]

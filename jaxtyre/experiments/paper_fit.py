@@ -44,6 +44,8 @@ import os
 import sys
 import time
 
+from typing import Optional
+
 import numpy as np
 
 from .. import features as feat
@@ -64,13 +66,23 @@ REFERENCE_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.
 BASE_LOAD_N = 5778.0
 
 
+#: The enveloping geometry fitted with the couplings, in MF-Swift's dimensionless form (as `make demo`)
+GEOMETRY = ("ellips_length", "ellips_order", "ellips_shift", "q_ra1")
+#: Each test compared from its settled lead-in before this time (s): `measurement.steady_offsets`
+STEADY_S = 0.15
+
+
 @dataclasses.dataclass(frozen=True)
 class Settings:
-    population: int = 64
-    generations: int = 40
-    refine_steps: int = 20
+    population: int = 32
+    generations: int = 60
+    refine_steps: int = 0
     n_starts: int = 2  # refinement starts (FitOptions.n_starts)
     seed: int = 0
+    design: int = 4  # Latin-hypercube generations over the geometry (FitOptions.design)
+    std0: float = 0.02
+    restart_after: int = 10
+    loss: str = "trace"
     fit_speeds: tuple = (10.0, 40.0)  # km/h of the files fitted on; () = every file
     models: tuple = MODEL_NAMES
     reference: str = REFERENCE_DIR
@@ -203,13 +215,14 @@ def order_for_fit(rows: list[dict]) -> list[dict]:
 
 
 def measured_arg(r: dict) -> str:
-    return f"{r['path']}@speed={r['speed_kmh']:g},load={r['load_N']:g}"
+    return f"{r['path']}@speed={r['speed_kmh']:g},load={r['load_N']:g},steady={STEADY_S:g}"
 
 
 # ----------------------------------------------------------------------------- fit and evaluation
 
 def free_names(model: str) -> tuple:
-    return tuple(n for n in COUPLING_NAMES if n not in MODELS[model].removed)
+    """The couplings `model` keeps, then the geometry ratios (`GEOMETRY`)."""
+    return tuple(n for n in COUPLING_NAMES if n not in MODELS[model].removed) + GEOMETRY
 
 
 def fit_model(model: str, rows: list[dict], s: Settings) -> dict:
@@ -219,45 +232,71 @@ def fit_model(model: str, rows: list[dict], s: Settings) -> dict:
     opts = FitOptions(measured=tuple(measured_arg(r) for r in order_for_fit(rows)),
                       scenario=Scenario(model=model, tyre=TYRE, rig="fixed-axle", road="cleat"),
                       free=free_names(model), population=s.population, generations=s.generations,
-                      refine_steps=s.refine_steps, n_starts=s.n_starts, seed=s.seed, progress=s.progress)
+                      refine_steps=s.refine_steps, n_starts=s.n_starts, seed=s.seed, progress=s.progress,
+                      design=min(s.design, s.generations), std0=s.std0, restart_after=s.restart_after,
+                      loss=s.loss)
     return run_fit(opts)
 
 
-def evaluate(model: str, couplings: dict, rows: list[dict]) -> list[dict]:
-    """Simulate every file's test with `couplings` on the tyre at the file's load; the start too.
+def fitted_params_file(path: str, fitted: dict, geometry: Optional[dict]) -> str:
+    """A parameter file at `path` with the fitted couplings and the fitted `geometry` ratios
+    (`[geometry]`: the cams and contact half length rebuilt at each run's load), as `jaxtyre
+    simulate --params` reads it; returns `path`."""
+    lines = [f"{n} = {float(v)!r}" for n, v in fitted.items() if n in COUPLING_NAMES]
+    if geometry:
+        lines += ["[geometry]"] + [f"{n} = {float(v)!r}" for n, v in geometry.items()]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return path
 
-    Returns per file: reference and fitted features, relative errors, NRMSE (fitted and
-    start), and the traces.
+
+def evaluate(model: str, couplings: dict, rows: list[dict], geometry: Optional[dict] = None) -> list[dict]:
+    """Simulate every file's test with `couplings` (and the fitted `geometry` ratios, rebuilt at
+    the file's load) on the tyre at the file's load; the start too.
+
+    Returns per file: reference and fitted features, relative errors, NRMSE against the file as
+    recorded (fitted and start), and the traces.
     """
+    import tempfile
+
     out = []
-    for r in rows:
-        data = read_measured(r["path"])
-        t = data["t_s"]
-        scn = Scenario(model=model, tyre=TYRE, rig="fixed-axle", road="cleat", speed_kmh=r["speed_kmh"],
-                       load=r["load_N"], duration=float(t[-1]), sample_rate=1.0 / float(np.median(np.diff(t))))
-        b = build(scn)
-        p_fit = b.params.replace(**{n: float(v) for n, v in couplings.items() if n in COUPLING_NAMES})
-        dt = check_step(scn, p_fit, b.cfg)  # the fitted tyre may be stiffer than the start
-        if dt < b.dt * (1 - 1e-12):
-            b = build(dataclasses.replace(scn, dt=dt))
-        test = build_test(r["file"], b, t, data["Fx_N"], data["Fz_N"])
-        fx, fz, ok = (np.asarray(x) for x in test.forces(p_fit))
-        fx0, fz0, _ = (np.asarray(x) for x in test.forces(b.params))
-        tg = test.target
-        v_ref, t_ref = feat.exact_features(tg.t, tg.fx, tg.fz, tg.windows)
-        v_fit, t_fit = feat.exact_features(tg.t, fx, fz, tg.windows)
-        ref, fit = feat.as_dict(v_ref, t_ref), feat.as_dict(v_fit, t_fit)
-        imp = np.asarray(tg.windows.impact)
-        out.append({
-            "file": r["file"], "speed_kmh": r["speed_kmh"], "load_N": r["load_N"], "ok": bool(ok), "dt_s": b.dt,
-            "features_ref": ref, "features_fit": fit,
-            "rel_err": {f: (fit[f] - ref[f]) / abs(ref[f]) for f in FEATURES},
-            "nrmse_Fx": nrmse(fx, data["Fx_N"]), "nrmse_Fz": nrmse(fz, data["Fz_N"]),
-            "nrmse_Fx_start": nrmse(fx0, data["Fx_N"]), "nrmse_Fz_start": nrmse(fz0, data["Fz_N"]),
-            "impact_window_s": (float(t[imp].min()), float(t[imp].max())),
-            "trace": {"t_s": t, "Fx_ref": data["Fx_N"], "Fz_ref": data["Fz_N"], "Fx_fit": fx, "Fz_fit": fz},
-        })
+    with tempfile.TemporaryDirectory() as tmp:
+        fitted_file = fitted_params_file(os.path.join(tmp, "fitted.toml"), couplings, geometry)
+        for r in rows:
+            out.append(_evaluate_one(model, r, fitted_file))
     return out
+
+
+def _evaluate_one(model: str, r: dict, fitted_file: str) -> dict:
+    """One file: the fitted tyre (built from `fitted_file`, so its effective road and quiet lead-in
+    are the fitted cams') and the start."""
+    data = read_measured(r["path"])
+    t = data["t_s"]
+    scn = Scenario(model=model, tyre=TYRE, rig="fixed-axle", road="cleat", speed_kmh=r["speed_kmh"],
+                   load=r["load_N"], duration=float(t[-1]), sample_rate=1.0 / float(np.median(np.diff(t))))
+    b0 = build(scn)
+    scn_fit = dataclasses.replace(scn, params_file=fitted_file)
+    b = build(scn_fit)
+    dt = check_step(scn_fit, b.params, b.cfg)  # the fitted tyre may be stiffer than the start
+    if dt < b.dt * (1 - 1e-12):
+        b = build(dataclasses.replace(scn_fit, dt=dt))
+    test = build_test(r["file"], b, t, data["Fx_N"], data["Fz_N"])
+    fx, fz, ok = (np.asarray(x) for x in test.forces(b.params))
+    fx0, fz0, _ = (np.asarray(x) for x in build_test(r["file"], b0, t, data["Fx_N"], data["Fz_N"]).forces(b0.params))
+    tg = test.target
+    v_ref, t_ref = feat.exact_features(tg.t, tg.fx, tg.fz, tg.windows)
+    v_fit, t_fit = feat.exact_features(tg.t, fx, fz, tg.windows)
+    ref, fit = feat.as_dict(v_ref, t_ref), feat.as_dict(v_fit, t_fit)
+    imp = np.asarray(tg.windows.impact)
+    return {
+        "file": r["file"], "speed_kmh": r["speed_kmh"], "load_N": r["load_N"], "ok": bool(ok), "dt_s": b.dt,
+        "features_ref": ref, "features_fit": fit,
+        "rel_err": {f: (fit[f] - ref[f]) / abs(ref[f]) for f in FEATURES},
+        "nrmse_Fx": nrmse(fx, data["Fx_N"]), "nrmse_Fz": nrmse(fz, data["Fz_N"]),
+        "nrmse_Fx_start": nrmse(fx0, data["Fx_N"]), "nrmse_Fz_start": nrmse(fz0, data["Fz_N"]),
+        "impact_window_s": (float(t[imp].min()), float(t[imp].max())),
+        "trace": {"t_s": t, "Fx_ref": data["Fx_N"], "Fz_ref": data["Fz_N"], "Fx_fit": fx, "Fz_fit": fz},
+    }
 
 
 def _stats(rows: list[dict]) -> dict:
@@ -283,7 +322,7 @@ def compute(s: Settings) -> dict:
         t0 = time.perf_counter()
         r = fit_model(m, fit_rows, s)
         t_fit = time.perf_counter() - t0
-        ev = evaluate(m, r["summary"]["fitted"], rows)
+        ev = evaluate(m, r["summary"]["fitted"], rows, r.get("geometry") or None)
         for e in ev:
             e["role"] = "fit" if e["file"] in fitted else "held-out"
         results[m] = {"fit": r, "evaluation": ev, "fit_s": t_fit, "wall_s": time.perf_counter() - t0,
@@ -440,7 +479,8 @@ def run(out_dir: str, **options) -> dict:
         write_params_file(os.path.join(out_dir, f"fitted_{m}.toml"), r["fit"]["params"], None,
                           f"jaxtyre experiment paper-fit: {m} fitted to the flexible ring on {', '.join(c['fit_files'])}\n"
                           f"fitted: {', '.join(r['fit']['summary']['free'])}; the rest is {TYRE} at "
-                          f"{BASE_LOAD_N:g} N; loss {r['fit']['summary']['loss_final']:.6g}")
+                          f"{BASE_LOAD_N:g} N; loss {r['fit']['summary']['loss_final']:.6g}",
+                          geometry=r["fit"].get("geometry") or None)
     write_overlay_grid_png(os.path.join(out_dir, "paper_fit.png"), plot_rows(c),
                            f"{TYRE}, cleat: flexible ring vs fitted {', '.join(m.upper() for m in c['results'])}\n"
                            f"fitted on {', '.join(c['fit_files'])}")

@@ -43,6 +43,7 @@ from typing import Optional
 import numpy as np
 
 from ..features import impact_interval
+from ..models.rigid_ring_ratios import RATIO_NAMES
 from ..params import COUPLING_NAMES
 from ..scenario import Scenario, build, check_step, trace_columns
 from . import paper_fit
@@ -164,6 +165,22 @@ def scenario(s: Settings, obstacle: str, model: str) -> Scenario:
 def simulate_rigid(s: Settings, obstacle: str, model: str, couplings: Optional[dict]) -> tuple[dict, dict]:
     """Quarter car trace columns of a rigid ring model (couplings on frey_ps2 at the load; None: frey_ps2)."""
     scn = scenario(s, obstacle, model)
+    ratios = {n: v for n, v in (couplings or {}).items() if n in RATIO_NAMES}
+    if ratios:  # the fitted geometry: the tyre built from a parameter file with its [geometry]
+        import tempfile
+
+        from ..models.rigid_ring_ratios import ratios_of
+        from ..tyres import tyre
+
+        full = ratios_of(tyre(TYRE, paper_fit.BASE_LOAD_N), paper_fit.BASE_LOAD_N, TYRE)  # the fit's defaults
+        full.update(ratios)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = paper_fit.fitted_params_file(os.path.join(tmp, "fitted.toml"), couplings, full)
+            return _simulate_built(s, dataclasses.replace(scn, params_file=path), None)
+    return _simulate_built(s, scn, couplings)
+
+
+def _simulate_built(s: Settings, scn: Scenario, couplings: Optional[dict]) -> tuple[dict, dict]:
     b = build(scn)
     p = b.params if couplings is None else b.params.replace(**couplings)
     dt = check_step(scn, p, b.cfg)
