@@ -370,7 +370,7 @@ def test_tables_merge(tmp_path):
         ("k_x = [1, 2]\n", "params.toml: k_x = [1, 2] is not a number"),
         ("kx = 5\n", "params.toml: unknown parameter 'kx' (known: " + ", ".join(PARAM_NAMES + QUARTER_CAR_NAMES) + ")"),
         ("[tyre]\nk_susp = 5\n", "params.toml: unknown parameter 'k_susp' (known: " + ", ".join(PARAM_NAMES) + ")"),
-        ("[road]\nh = 1\n", "params.toml: unknown table [road] (allowed: [tyre], [quarter_car])"),
+        ("[road]\nh = 1\n", "params.toml: unknown table [road] (allowed: [tyre], [quarter_car], [geometry])"),
         ("k_x = 5\n[tyre]\nk_x = 6\n", "params.toml: k_x is given twice (flat and in a table)"),
     ],
 )
