@@ -8,17 +8,21 @@ blocks): the set written by `data/make_flexring_reference.py` into `data/flexrin
 
 **Identification**: exactly `jaxtyre fit` (`fit.run_fit` with `FitOptions`), one run per
 model, started from the built-in `frey_ps2` tyre, the free parameters the couplings that
-the model keeps (RRT10 ten, RRT8 eight, RRT7 seven), the default loss (`both`: peak
-features and whole trace), CMA-ES, then the gradient refinement. By default the fit uses
+the model keeps (RRT10 ten, RRT8 eight, RRT7 seven) and the enveloping geometry in
+dimensionless form (`GEOMETRY`, rebuilt at each test's load), as `make demo` fits: the
+whole-trace loss, each test from its settled lead-in (`STEADY_S`), CMA-ES after a
+Latin-hypercube start over the geometry, no refinement by default. By default the fit uses
 the 10 and 40 km/h files at both loads and **holds out the 20 km/h files** (a speed inside
 the fitted range the fit never saw); `fit_speeds="all"` fits on all six. The settings
 (population, generations, refinement steps and starts, seed) are options and are written
 to `summary.json`; the defaults keep the whole experiment within about 10 minutes on a
 2-core CPU.
 
-**Evaluation** (every file of the set, fitted and held out): the fitted couplings are set
-on the frey_ps2 tyre *at that file's load* (its load-dependent contact length, cam
-shift and tread mass), the file's test is simulated, and compared with the reference:
+**Evaluation** (every file of the set, fitted and held out): the fitted couplings and
+geometry are set on the frey_ps2 tyre *at that file's load* through a parameter file (as
+`jaxtyre simulate --params` reads it: the cams and contact half length from the ratios at
+that load, the tread mass of the tyre there), the file's test is simulated, and compared
+with the reference as recorded:
 
 - relative error $(f^{fit} - f^{ref}) / |f^{ref}|$ of the seed's peak features
   (`jaxtyre.features`): max and min of $F_x$ and max of $F_z$ over the test window and
@@ -97,9 +101,9 @@ OPTION_FIELDS = {"population": "population", "generations": "generations", "refi
 #: the command line's options for this experiment: name -> (type, help); `jaxtyre experiment`
 #: builds its flags from every experiment's `OPTIONS` (see `jaxtyre.experiments.command_line_options`)
 OPTIONS = {
-    "population": (int, "paper-fit: CMA-ES population per model (default 64)"),
-    "generations": (int, "paper-fit: CMA-ES generations (default 40)"),
-    "refine_steps": (int, "paper-fit: gradient refinement steps (default 20)"),
+    "population": (int, "paper-fit: CMA-ES population per model (default 32)"),
+    "generations": (int, "paper-fit: CMA-ES generations, the 4 design generations included (default 60)"),
+    "refine_steps": (int, "paper-fit: gradient refinement steps (default 0)"),
     "refine_starts": (int, "paper-fit: refinement starts (default 2)"),
     "seed": (int, "paper-fit: random seed (default 0)"),
     "fit_speeds": (str, "paper-fit: speeds (km/h) of the reference files fitted on, comma-separated, or 'all' "
