@@ -51,10 +51,10 @@ def test_the_run_kernel_is_the_dense_grid_max(name):
 
     def total(fn):
         return jax.grad(lambda a, b, c, ls: fn(a, b, c, ls).w.sum() + fn(a, b, c, ls).tan_beta.sum(),
-                        argnums=(0, 1, 2, 3))(0.45, 0.3, 1.6, 0.09)
+                        argnums=(0, 1, 2, 3))(0.15, 0.1, 1.6, 0.09)
 
-    g_dense = total(lambda a, b, c, ls: road.envelope(prof, a, b, c, ls, max_half_window=1000))
-    g_fast = total(lambda a, b, c, ls: envelope_runs(prof, runs, a, b, c, ls, 1000))
+    g_dense = total(lambda a, b, c, ls: road.envelope(prof, a, b, c, ls, max_half_window=320))
+    g_fast = total(lambda a, b, c, ls: envelope_runs(prof, runs, a, b, c, ls, 320))
     np.testing.assert_allclose(np.array(g_fast), np.array(g_dense), rtol=1e-10, atol=1e-12)
 
 
