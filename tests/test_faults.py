@@ -21,7 +21,7 @@ from jaxtyre.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_OUTPUT_FAILED, main
 from jaxtyre.io.results import FolderLock
 from helpers import synthetic_rrt7_test
 
-GENERATIONS = 6
+GENERATIONS = 16  # slack after the last kill target (5): a fast machine must not finish the search first
 FIT = ["--model", "rrt7", "--free", "k_x,k_vr,c_z", "--population", "8", "--generations", str(GENERATIONS),
        "--refine-steps", "0", "--duration", "0.2", "--t-obstacle", "0.1", "--sample-rate", "1000",
        "--no-progress"]
