@@ -173,11 +173,10 @@ def validate(tests, space, u) -> list[dict]:
     out = []
     for t in tests:
         p = space.to_params(jnp.asarray(u), t.built.params, t.built.scenario.load)
-        tr = t.built(p)
+        fx, fz, ok = (np.asarray(x) for x in t.forces(p))
         tg = t.target
-        fx, fz = (np.interp(np.asarray(tg.t), np.asarray(tr.t), np.asarray(c)) for c in (tr.Fx, tr.Fz))
         out.append({"file": t.name, "speed_kmh": t.built.scenario.speed_kmh, "load_N": t.built.scenario.load,
-                    "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz), "ok": bool(tr.ok),
+                    "nrmse_Fx": nrmse(fx, tg.fx), "nrmse_Fz": nrmse(fz, tg.fz), "ok": bool(ok),
                     "steady_offset_N": {"Fx": t.offset[0], "Fz": t.offset[1]},
                     "nrmse_Fx_raw": nrmse(fx, np.asarray(tg.fx) - t.offset[0]),
                     "nrmse_Fz_raw": nrmse(fz, np.asarray(tg.fz) - t.offset[1])})

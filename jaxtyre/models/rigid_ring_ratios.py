@@ -38,8 +38,9 @@ import jax.numpy as jnp
 from .rigid_ring import static_deflection
 from .rigid_ring_geometry import MAX_CAM_LENGTH
 
-#: The dimensionless geometry names, in the order of a .tir's [CONTACT_PATCH].
-RATIO_NAMES = ("ellips_length", "ellips_height", "ellips_order", "ellips_shift", "q_ra1", "q_ra2")
+#: The dimensionless geometry names, in the order of a .tir's [CONTACT_PATCH] (typed once, in
+#: `paramfile`, which reads them without importing a model).
+from ..paramfile import RATIO_NAMES  # noqa: E402
 #: The cam spacing built from the ratios is at most this many unloaded radii (a contact patch
 #: is a fraction of the radius; the cap bounds the window the cams are rebuilt in).
 L_S_MAX_OVER_R0 = 1.0
