@@ -163,8 +163,10 @@ def _scenario(a):
 # ----------------------------------------------------------------------------- commands
 
 def _solver_text(solver: dict) -> str:
-    """`summary["solver"]` in words: "Tsit5, fixed step 0.0001 s"."""
+    """`summary["solver"]` in words: "RKC2 (3 stages), fixed step 0.0001 s"."""
     method = solver.get("method", solver.get("kind", "?"))
+    if "stages" in solver:
+        method = f"{method} ({solver['stages']} stages)"
     kind = " fixed" if solver.get("kind") == "fixed" else ""
     return f"{method},{kind} step {solver['dt_s']:g} s"
 
@@ -424,7 +426,7 @@ def cmd_sensitivity(a) -> int:
     if a.n_least < 1:
         raise ValueError(f"--n-least = {a.n_least} must be >= 1")
     nominal = b.run(b.params, b.qc, b.road)  # a study of a failed trace means nothing: exit 3 first
-    check_trace(nominal.t, nominal.Fx, nominal.Fz, nominal.ok, f"Tsit5, fixed step {b.dt:g} s",
+    check_trace(nominal.t, nominal.Fx, nominal.Fz, nominal.ok, _solver_text(b.model.summary(b)["solver"]),
                 "the nominal trace")
     st = sens.analyse(b, names, mode=a.jacobian, n_least=a.n_least, nested=a.reduce)
     summary = {"model": a.model, "tyre": a.tyre, "rig": a.rig, "road": a.road, "speed_kmh": a.speed,

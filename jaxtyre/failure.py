@@ -37,7 +37,7 @@ def describe_failure(t, Fx, Fz, ok, solver: Optional[str] = None) -> Optional[st
     (`Trace.ok`). The first sample where |Fx| or |Fz| >= `MAX_FORCE` or is non-finite is
     named (`Fz = 1.2e16 N exceeds 1e8 N at t = 0.2515 s`, `non-finite Fx at t = 0.25 s`);
     if every force is fine but `ok` is False the solver stopped. `solver` (e.g.
-    `"Tsit5, fixed step 0.0001 s"`) is appended in brackets.
+    `"RKC2 (3 stages), fixed step 0.0001 s"`) is appended in brackets.
     """
     t, fx, fz = (np.asarray(a, dtype=float).reshape(-1) for a in (t, Fx, Fz))
     bad = ~(np.abs(fx) < MAX_FORCE) | ~(np.abs(fz) < MAX_FORCE)  # NaN compares False: bad too

@@ -117,7 +117,7 @@ def stages_for(eigenvalues, dt: float, margin: float = 1.0, damping: float = DAM
     with np.errstate(all="ignore"):  # far outside the region the polynomial overflows: not held
         for s in range(2, MAX_STAGES + 1):
             r = np.abs(stability(s, z, damping))
-            if np.all(r <= 1.0 + 1e-12) and np.all(r[stiff] <= 1.0 - damping / 4.0):
+            if np.all(r <= 1.0 + 1e-12) and np.all(r[stiff] <= 1.0 - damping / 4.0):  # as scenario.DAMPING_CHECK
                 return s
     return None
 
@@ -149,7 +149,10 @@ class RKC2(diffrax.AbstractSolver):
         mu1, rows, c = coefficients(self.stages, self.damping)
         h = t1 - t0
         f = lambda t, y: terms.vf(t, y, args)  # noqa: E731
-        f0 = jax.lax.cond(eqxi.unvmap_any(made_jump), lambda: f(t0, y0), lambda: solver_state)
+        if made_jump is False:  # a fixed-step driver that never jumps (simulate._fixed_steps)
+            f0 = solver_state
+        else:
+            f0 = jax.lax.cond(eqxi.unvmap_any(made_jump), lambda: f(t0, y0), lambda: solver_state)
         y_prev2, y_prev = y0, _combine((1.0, mu1 * h), (y0, f0))
         for j, (mu, nu, mut, gt) in enumerate(rows, start=2):
             fj = f(t0 + c[j - 1] * h, y_prev)

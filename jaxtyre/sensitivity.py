@@ -190,17 +190,30 @@ def with_log_params(p: TyreParams, names: Sequence[str], logv) -> TyreParams:
     return p.replace(**{n: jnp.exp(logv[i]) for i, n in enumerate(names)})
 
 
-def simulator(b, cfg: Couplings | None = None, mode: str = "reverse"):
+def simulator(b, cfg: Couplings | None = None, mode: str = "reverse", params=None):
     """`run(p, qc, road) -> Trace` for a built scenario (`scenario.Built`), not jitted.
 
     `mode="forward"` integrates with `diffrax.ForwardMode()` (for `jax.jacfwd`),
     `"reverse"` with the default `RecursiveCheckpointAdjoint` (for `jax.grad`/`jacrev`;
     also the plain primal solve). `cfg` replaces the scenario's model configuration.
+    The build's RKC2 stages hold its own parameters' spectrum (with a margin of 2); `params`,
+    when given, is a parameter set far from them that the stages must hold too (a 1000x
+    stiffer spring rings faster than any margin: `scenario.rkc_stages`).
     """
     if mode not in MODES:
         raise ValueError(f"Jacobian mode {mode!r} is unknown: choose forward or reverse")
     scn = b.scenario
-    solver = Solver() if scn.dt is None else Solver(dt=scn.dt)
+    solver = getattr(b.solver, "spec", None) or (Solver() if scn.dt is None else Solver(dt=scn.dt))
+    if params is not None and solver.kind == "fixed" and solver.method == "rkc":
+        from .scenario import STABILITY_MARGIN, cheapest_step, spectrum
+        from .rkc import stages_for
+
+        ev = spectrum(params, b.cfg if cfg is None else cfg, scn.load)
+        if stages_for(ev, solver.dt, STABILITY_MARGIN) is None:  # a shorter step (and its stages)
+            dt, stages = cheapest_step(ev, 1.0 / scn.sample_rate, solver.dt) or (solver.dt, solver.stages)
+        else:
+            dt, stages = solver.dt, stages_for(ev, solver.dt, STABILITY_MARGIN)
+        solver = dataclasses.replace(solver, dt=dt, stages=max(stages, solver.stages if dt == solver.dt else 0))
     adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
     return make_simulator(b.rig, b.cfg if cfg is None else cfg, scn.duration, scn.sample_rate, solver,
                           adjoint=adjoint)

@@ -5,16 +5,24 @@ fixes everything static (rig, model configuration, duration, sampling, solver)
 and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed,
 `jax.vmap`-ed over a population of parameter sets and differentiated.
 
-Solver choice (measured, see the README): a fixed-step 5th-order Tsitouras
-Runge-Kutta (`diffrax.Tsit5` with `ConstantStepSize`) at `dt = 1e-4` s. Under
-`vmap`, an adaptive controller advances every member with the same number of
-steps as the slowest one and pays for rejected steps and the controller logic, so a
-fixed step that is stable for the stiffest plausible member is cheaper; the
-tight-tolerance adaptive solve is kept as the accuracy reference.
+Solver choice (measured: `experiments/step_methods.py`, docs/results/step_methods.md): a
+fixed step `dt = 1e-4` s of RKC2, the second-order Runge-Kutta-Chebyshev method
+(`jaxtyre.rkc`), with the fewest stages whose stability polynomial holds the linearised
+tyre's spectrum with a margin of 2 (`scenario.check_step`; 3 stages for the built-in
+tyres). The tyre's stiffness is a few fast, heavily damped (real) tread modes that RKC's
+long real stability interval covers in 3 evaluations a step where fixed-step Tsit5 needs 6
+at the same step. The step itself is set by accuracy, not stability: where the tread
+leaves the road (40 km/h over the cleat at 4000 N) a fixed step's error is that of the
+contact switches, about 1 % of a peak at 1e-4 s for RKC2 and Tsit5 alike, growing with the
+step. Under `vmap`, an adaptive controller advances every member with the same number of
+steps as the slowest one and pays for rejected steps and the controller logic, so a fixed
+step is cheaper; the tight-tolerance adaptive Tsit5 solve is kept as the accuracy reference
+and `Solver(method="tsit5")` as the previous default.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import diffrax
@@ -25,21 +33,34 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from .models.rigid_ring import Couplings, slip_ratio
+from .rkc import RKC2
 
 DEFAULT_DT = 1.0e-4  # s
+DEFAULT_STAGES = 4  # RKC2 stages of `Solver()`: stable to |lambda| dt = 9.8 (a build picks its own, usually 3)
 DEFAULT_SAMPLE_RATE = 2000.0  # Hz
 MAX_FORCE = 1.0e8  # N: a trace beyond it is a failed solve (the comparison is False for NaN too)
 
 
 class Solver(eqx.Module):
-    """How to integrate: `kind` is "fixed" (step `dt`) or "adaptive" (PID, `rtol`, `atol`)."""
+    """How to integrate: `kind` is "fixed" (step `dt`, `method` "rkc" with `stages`, or "tsit5")
+    or "adaptive" (Tsit5, PID, `rtol`, `atol`)."""
 
     kind: str = eqx.field(static=True, default="fixed")
     dt: float = eqx.field(static=True, default=DEFAULT_DT)
+    method: str = eqx.field(static=True, default="rkc")  # fixed steps: "rkc" (RKC2) or "tsit5"
+    stages: int = eqx.field(static=True, default=DEFAULT_STAGES)  # RKC2's stages (scenario.check_step picks them)
     rtol: float = eqx.field(static=True, default=1e-8)
     atol: float = eqx.field(static=True, default=1e-10)
     max_steps: int = eqx.field(static=True, default=2_000_000)
     scan_kind: str | None = eqx.field(static=True, default=None)  # diffrax's RK stage loop
+
+    def diffrax_solver(self):
+        """The diffrax solver this describes."""
+        if self.kind == "fixed" and self.method == "rkc":
+            return RKC2(stages=self.stages)
+        if self.kind == "fixed" and self.method != "tsit5":
+            raise ValueError(f"Solver method = {self.method!r} must be 'rkc' or 'tsit5'")
+        return diffrax.Tsit5(scan_kind=self.scan_kind)
 
 
 class Trace(NamedTuple):
@@ -78,50 +99,92 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
     initial state before. Exact when the start is a static equilibrium that nothing
     disturbs before `t_start` (the flat lead-in: `scenario.quiet_until` finds it); it
     saves the steps of the lead-in.
-    `adjoint`: how diffrax differentiates the solve. The default,
+    `adjoint`: how diffrax differentiates the adaptive solve. The default,
     `diffrax.RecursiveCheckpointAdjoint()`, supports reverse mode (`jax.grad`,
     `jax.jacrev`) only; pass `diffrax.ForwardMode()` for `jax.jvp` / `jax.jacfwd`
-    (see `jaxtyre.sensitivity`).
+    (see `jaxtyre.sensitivity`). The fixed-step solve (the default) is two `lax.scan`s that
+    JAX differentiates in either mode; it ignores `adjoint`.
     """
-    ts = sample_times(duration, sample_rate)
-    i0 = min(int(np.searchsorted(np.asarray(ts), t_start)), len(ts) - 2) if t_start > 0 else 0
-    t0 = float(np.asarray(ts)[i0])
+    ts_np = np.asarray(sample_times(duration, sample_rate))  # concrete: the solves' static grid
+    i0 = min(int(np.searchsorted(ts_np, t_start)), len(ts_np) - 2) if t_start > 0 else 0
+
     def run(p, qc, road, rig_data=None) -> Trace:
         r = rig if rig_data is None else rig_data  # the rig's speed, load, start: leaves
         p = cfg.apply(p)
         y0, setup = (r.initial if initial is None else initial)(p, qc)
-
-        # Integrate one flat vector rather than a pytree of 16 scalars: the solver's stage
-        # arithmetic is then a handful of vector ops instead of 16x as many scalar ones.
-        y0_flat, unravel = ravel_pytree(y0)
-
-        def vector_field(t, v, args):
-            p_, road_, setup_, qc_, r_ = args
-            dy, _ = r_.rhs(t, unravel(v), p_, cfg, road_, setup_, qc_)
-            return ravel_pytree(dy)[0]
-
-        term = diffrax.ODETerm(vector_field)
+        args = (p, road, setup, qc, r)
         if solver.kind == "fixed":
-            controller = diffrax.ConstantStepSize()
-            max_steps = int((duration - t0) / solver.dt) + 10
+            ys = _fixed_steps(solver, y0, args, ts_np[i0:], cfg)
+            ok = jnp.asarray(True)
         else:
-            controller = diffrax.PIDController(rtol=solver.rtol, atol=solver.atol)
-            max_steps = solver.max_steps
-        sol = diffrax.diffeqsolve(
-            term, diffrax.Tsit5(scan_kind=solver.scan_kind), t0, duration, solver.dt, y0_flat,
-            args=(p, road, setup, qc, r),
-            saveat=diffrax.SaveAt(ts=ts[i0:]), stepsize_controller=controller,
-            max_steps=max_steps, throw=False,
-            adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-        )
-        flat = sol.ys
-        if i0:
-            flat = jnp.concatenate([jnp.broadcast_to(y0_flat, (i0,) + y0_flat.shape), flat])
-        ys = jax.vmap(unravel)(flat)
-        trace = _outputs(r, cfg, p, qc, road, setup, ts, ys, sol.result == diffrax.RESULTS.successful)
+            ys, ok = _adaptive(solver, y0, args, ts_np[i0:], cfg, adjoint)
+        if i0:  # the quiet lead-in: the static start held
+            ys = jax.tree.map(lambda a, b: jnp.concatenate([jnp.broadcast_to(a, (i0,) + a.shape), b]), y0, ys)
+        trace = _outputs(r, cfg, p, qc, road, setup, jnp.asarray(ts_np), ys, ok)
         return (trace, ys) if return_states else trace
 
     return run
+
+
+def _vector_field(cfg):
+    def vector_field(t, y, args):
+        p_, road_, setup_, qc_, r_ = args
+        return r_.rhs(t, y, p_, cfg, road_, setup_, qc_)[0]
+
+    return vector_field
+
+
+def _fixed_steps(solver: Solver, y0, args, ts, cfg):
+    r"""The fixed-step solve: `k` steps of $h = \Delta t_{out} / k$ between output samples (k the fewest
+    with $h \le$ `solver.dt`), states at `ts` (the first is `y0`).
+
+    Two nested `lax.scan`s over the diffrax solver's own `step` (the solver's state carries its
+    first-same-as-last slope). `diffeqsolve`'s loop would do the same steps with an output
+    search, a controller and an event check on every one: under `vmap` its `SaveAt(ts)`
+    bookkeeping alone cost more than a third of a three-stage step (measured:
+    `benchmarks/run.py` profile). JAX differentiates the scans in both modes (jvp and vjp); each
+    output interval is checkpointed, so reverse mode stores one state per sample and recomputes
+    the steps between.
+    """
+    interval = float(ts[1] - ts[0])
+    k = max(1, int(math.ceil(interval / solver.dt - 1e-9)))
+    h = interval / k
+    method = solver.diffrax_solver()
+    term = diffrax.ODETerm(_vector_field(cfg))
+    t_first = jnp.asarray(ts[0])
+
+    def step(carry, t):
+        y, state = carry
+        y1, _, _, state1, _ = method.step(term, t, t + h, y, args, state, False)
+        return (y1, state1), None
+
+    @jax.checkpoint
+    def sample(carry, t_s):
+        carry, _ = jax.lax.scan(step, carry, t_s + h * jnp.arange(k))
+        return carry, carry[0]
+
+    state0 = method.init(term, t_first, t_first + h, y0, args)
+    _, ys = jax.lax.scan(sample, (y0, state0), jnp.asarray(ts[:-1]))
+    return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
+
+
+def _adaptive(solver: Solver, y0, args, ts, cfg, adjoint):
+    """The adaptive (reference) solve: diffrax's `diffeqsolve` with a PID controller, states at `ts`."""
+    # one flat vector: the controller's norms and the stage arithmetic in a few vector ops
+    y0_flat, unravel = ravel_pytree(y0)
+    field = _vector_field(cfg)
+
+    def vector_field(t, v, args_):
+        return ravel_pytree(field(t, unravel(v), args_))[0]
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field), solver.diffrax_solver(), float(ts[0]), float(ts[-1]), solver.dt, y0_flat,
+        args=args, saveat=diffrax.SaveAt(ts=jnp.asarray(ts)), stepsize_controller=diffrax.PIDController(rtol=solver.rtol,
+                                                                                           atol=solver.atol),
+        max_steps=solver.max_steps, throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+    )
+    return jax.vmap(unravel)(sol.ys), sol.result == diffrax.RESULTS.successful
 
 
 def _outputs(rig, cfg, p, qc, road, setup, ts, ys, ok) -> Trace:

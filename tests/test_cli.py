@@ -275,7 +275,7 @@ def test_quarter_car_from_params_file(tmp_path):
 
 
 def test_default_step_adapts_to_a_stiff_tyre(tmp_path):
-    """Without --dt, a tyre whose fastest mode the default step cannot survive gets a shorter step."""
+    """Without --dt, a tyre whose fastest mode no RKC2 stage count holds at the default step gets a shorter step."""
     params = tmp_path / "stiff.toml"
     params.write_text("k_contact = 1.0e9\n")
     _, cols, s = simulate_ok(tmp_path / "out", "--params", str(params), "--duration", 0.3, "--sample-rate", 1000)
@@ -366,6 +366,7 @@ FILES = {
     "nan.toml": "k_x = nan\n",
     "syntax.toml": "k_x = = 3\n",
     "stiff_contact.toml": "k_contact = 1.0e16\n",
+    "stiff_twist.toml": "k_theta = 6.0e7\n",  # 1000 x frey_ps2's: a 2.5 kHz wind-up mode, lightly damped
     "unsorted.csv": "x_m,z_m\n0.0,0.0\n2.0,0.0\n1.0,0.0\n9.0,0.0\n",
     "nan.csv": "x_m,z_m\n-1.0,0.0\n0.0,nan\n9.0,0.0\n",
     "nocolumn.csv": "x_m,height_m\n-1.0,0.0\n9.0,0.0\n",
@@ -409,7 +410,8 @@ BAD = [
     ("quarter-car-without-data", S + ("--rig", "quarter-car", "--tyre", "tno_205_60r15"),
      ["quarter-car", "tno_205_60r15"]),
     ("dt-coarser-than-samples", ("simulate", "--duration", 0.3, "--dt", 0.01), ["--dt", "0.01", "--sample-rate"]),
-    ("dt-unstable", S + ("--dt", 4e-4), ["--dt", "0.0004", "stability limit 2.5"]),
+    ("dt-unstable", S + ("--params", "{d}/stiff_twist.toml", "--dt", 1e-4),
+     ["dt = 0.0001", "no RKC2 stage count", "--dt <="]),
     ("dt-automatic-too-many-steps", S + ("--params", "{d}/stiff_contact.toml"),
      ["fastest mode", "steps", "--duration"]),
     ("dt-nan", S + ("--dt", "nan"), ["--dt", "nan"]),
@@ -467,22 +469,31 @@ def test_bad_input_leaves_existing_out_alone(case, tmp_path):
 
 
 def test_step_limit_is_the_linearised_tyres_fastest_mode():
-    """The dt rule: |lambda_max| dt <= 2.5, lambda_max from the loaded linearisation (as jaxtyre.modes has it)."""
+    """The step rule: RKC2 takes the fewest stages whose polynomial holds twice every eigenvalue of
+    the loaded linearisation (as jaxtyre.modes has it) and the sliding rate 1/tau_s, the stiff ones
+    damped; an explicit --dt no stage count can hold is refused with one that can."""
+    from jaxtyre import rkc
     from jaxtyre.models.rigid_ring import MODELS, TAU_SLIDE
     from jaxtyre.models.rigid_ring_modes import linearise
-    from jaxtyre.scenario import STABLE_LAMBDA_DT, Scenario, check_step, fastest_rate
+    from jaxtyre.scenario import STABILITY_MARGIN, Scenario, fastest_rate, step_stages
     from jaxtyre.tyres import tyre
 
     p, cfg = tyre("frey_ps2", LOAD), MODELS["rrt10"]
     a, _ = linearise(p, cfg, "loaded", LOAD)
-    lam = max(float(np.max(np.abs(np.linalg.eigvals(a)))), 1 / TAU_SLIDE)
-    rate = fastest_rate(p, cfg, LOAD)
-    assert rate == pytest.approx(lam, rel=1e-9)
-    limit = STABLE_LAMBDA_DT / rate
-    assert DEFAULT_DT < limit  # the default step serves the reference tyre
-    assert check_step(Scenario(dt=0.99 * limit), p, cfg) == 0.99 * limit
-    with pytest.raises(ValueError, match="stability limit"):
-        check_step(Scenario(dt=1.01 * limit), p, cfg)
+    ev = np.concatenate([np.linalg.eigvals(a), [-1 / TAU_SLIDE]])
+    assert fastest_rate(p, cfg, LOAD) == pytest.approx(float(np.max(np.abs(ev))), rel=1e-9)
+    dt, s = step_stages(Scenario(), p, cfg)
+    assert dt == pytest.approx(DEFAULT_DT)
+    z = STABILITY_MARGIN * dt * ev
+    r = np.abs(rkc.stability(s, z))
+    assert np.all(r <= 1) and np.all(r[np.abs(z) >= 1] <= 1 - rkc.DAMPING / 4)
+    r = np.abs(rkc.stability(s - 1, z))
+    assert np.any(r > 1) or np.any(r[np.abs(z) >= 1] > 1 - rkc.DAMPING / 4)  # one stage fewer does not
+    twist = p.replace(k_theta=1e3 * float(p.k_theta))
+    with pytest.raises(ValueError, match="no RKC2 stage count") as e:
+        step_stages(Scenario(dt=1e-4), twist, cfg)
+    advice = float(str(e.value).split("--dt <=")[1].split()[0].rstrip("s"))
+    assert step_stages(Scenario(dt=advice), twist, cfg)[0] <= advice
 
 
 def test_out_is_a_file(tmp_path):

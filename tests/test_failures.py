@@ -52,42 +52,44 @@ def test_road_with_a_sample_1e9_m_high(tmp_path):
     road.write_text("x_m,z_m\n-1.0,0.0\n-0.01,0.0\n0.0,1.0e9\n0.01,0.0\n9.0,0.0\n")
     out = tmp_path / "out"
     rc, so, se = cli("simulate", "--road", road, "--duration", "0.5", "--out", out)
-    line = assert_failed(rc, so, se, out, ["exceeds 1e8 N", "at t = ", "Tsit5", "step 0.0001 s"])
+    line = assert_failed(rc, so, se, out, ["exceeds 1e8 N", "at t = ", "RKC2", "step 0.0001 s"])
     print(line)
 
 
-def test_absurd_stiffness_through_params(tmp_path):
-    """k_vr = 1e12 N/m: the automatic step (0.8 of the linear limit) passes, the cleat still blows it up."""
+def test_absurd_stiffness_through_params_gets_a_step_that_holds(tmp_path):
+    """k_vr = 1e12 N/m (the tread welded to the ring): the automatic choice (the cheapest RKC2 step
+    and stages that hold the linearised spectrum twice over) integrates the cleat to the end."""
     toml = tmp_path / "stiff.toml"
     toml.write_text("k_vr = 1.0e12\n")
     out = tmp_path / "out"
     rc, so, se = cli("simulate", "--params", toml, *SHORT, "--out", out)
-    line = assert_failed(rc, so, se, out, ["at t = ", "Tsit5"])
-    assert "exceeds 1e8 N" in line or "non-finite Fx" in line, line  # a sample beyond 1e8 N, or NaN already
-    print(line)
+    assert rc == 0 and se == "", se
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ok"] and s["solver"]["dt_s"] < 1e-4  # a shorter step than the stock tyre's
 
 
-def test_step_that_passes_the_linear_check_but_not_the_cleat(tmp_path):
-    """k_cr = 1e10 N/m: the linearised limit is 9.58e-6 s; --dt 9.4e-6 s passes the check and
-    fails on the cleat, while the automatic step (its 0.8 margin) gets through."""
+def test_too_long_dt_for_a_stiff_tyre_is_refused_with_a_step_that_works(tmp_path):
+    """k_cr = 1e10 N/m: --dt 9.4e-6 s is refused (exit 2, one line) with the longest step that holds;
+    that step then runs."""
     toml = tmp_path / "stiff_cr.toml"
     toml.write_text("k_cr = 1.0e10\n")
     out = tmp_path / "out"
     rc, so, se = cli("simulate", "--params", toml, *SHORT, "--dt", "9.4e-6", "--out", out)
-    line = assert_failed(rc, so, se, out, ["at t = ", "step 9.4e-06 s"])
-    # the first bad sample: beyond 1e8 N, or already NaN when the blow-up is faster than a sample
-    assert "Fx = " in line and "exceeds 1e8 N" in line or "non-finite Fx" in line, line
-    print(line)
-    ok_out = tmp_path / "auto"
-    rc, so, se = cli("simulate", "--params", toml, *SHORT, "--out", ok_out)
-    assert rc == 0 and se == "" and (ok_out / "trace.csv").exists()
+    assert rc == 2 and len(se.splitlines()) == 1 and "no RKC2 stage count" in se and not out.exists(), se
+    advice = se.split("--dt <=")[1].split()[0]
+    rc, so, se = cli("simulate", "--params", toml, *SHORT, "--dt", advice, "--out", out)
+    assert rc == 0 and se == "" and (out / "trace.csv").exists(), se
 
 
-def test_too_long_dt_for_the_stock_tyre_is_bad_input(tmp_path):
-    """For the stock tyre no --dt gets through the step check and then fails: a too long one is exit 2."""
+def test_long_dt_for_the_stock_tyre_takes_more_stages(tmp_path):
+    """For the stock tyre any --dt up to one output interval runs: the stages grow with the step
+    (1e-3 s: twice the tread's -1.59e4 1/s is -31.9 in step units, past 6 stages' real interval
+    of 22.9: 7 hold it)."""
     out = tmp_path / "out"
-    rc, so, se = cli("simulate", *SHORT, "--dt", "2e-4", "--out", out)
-    assert rc == 2 and len(se.splitlines()) == 1 and "stability limit" in se and not out.exists()
+    rc, so, se = cli("simulate", *SHORT, "--dt", "1e-3", "--out", out)
+    assert rc == 0 and se == "", se
+    s = json.loads((out / "summary.json").read_text())
+    assert s["solver"]["dt_s"] == pytest.approx(1e-3) and s["solver"]["stages"] >= 7
 
 
 def test_a_failed_run_replaces_an_earlier_trace(tmp_path):

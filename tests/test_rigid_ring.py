@@ -105,8 +105,10 @@ def test_undamped_frictionless_conserves_energy(frey, speed):
     """
     p = undamped(frey)
     rig = FixedAxle(speed, LOAD, 0.0)
-    # one sample per step: the trapezoid rule for the axle's work is then accurate to ~1e-6
-    run = jax.jit(make_simulator(rig, RRT10, 0.2, 1e5, Solver(dt=1e-5),
+    # one sample per step: the trapezoid rule for the axle's work is then accurate to ~1e-6.
+    # Tsit5, not the default RKC2: this checks the equations, and a second-order method damps an
+    # undamped 1.4 kHz tread mode by ~(omega h)^4 a step (RKC2's own facts: tests/test_rkc.py)
+    run = jax.jit(make_simulator(rig, RRT10, 0.2, 1e5, Solver(dt=1e-5, method="tsit5"),
                                  initial=_perturbed(rig), return_states=True))
     tr, ys = run(p, None, FLAT)
     ts = np.asarray(tr.t)
@@ -163,7 +165,7 @@ def test_quarter_car_free_decay_matches_the_chain_eigenproblem(frey):
     m_tread, m_ring, m_tread; the damped eigenvalues of its 8 x 8 state matrix. (At V = 0 on a
     flat road the fore-aft and rotational motions do not couple in.) The matrix pencil of the
     simulated z_body and z_axle gives the body bounce (1.12 Hz, decay 2.21 1/s) and wheel hop
-    (10.36 Hz, 35.9 1/s). Measured agreement 1e-9; asserted 1e-6 (the 5th-order step's error).
+    (10.36 Hz, 35.9 1/s). Measured agreement 1e-9 with Tsit5; asserted 1e-6 (the 5th-order step's error).
     """
     from test_cli import free_decay_poles
 
@@ -174,8 +176,6 @@ def test_quarter_car_free_decay_matches_the_chain_eigenproblem(frey):
         (y, r), setup = rig.initial(p, qc)
         return State(y, r._replace(z_s=r.z_s + 0.005)), setup
 
-    tr = jax.jit(make_simulator(rig, RRT10, 1.5, 1000.0, initial=lifted))(frey, qc, FLAT)
-    assert bool(tr.ok)
     v = {n: float(getattr(frey, n)) for n in ("m_ring", "m_tread", "k_z", "k_vr", "k_contact", "c_z", "c_vr",
                                                "c_contact")}
     M = np.diag([float(qc.m_body), float(qc.m_unsprung) - v["m_ring"] - v["m_tread"], v["m_ring"], v["m_tread"]])
@@ -192,15 +192,19 @@ def test_quarter_car_free_decay_matches_the_chain_eigenproblem(frey):
     lam = sorted((l for l in np.linalg.eigvals(A) if l.imag > 0), key=lambda l: l.imag)
     body, hop = [(l.imag / (2 * np.pi), -l.real) for l in lam[:2]]
     assert 0.8 < body[0] < 1.5 and 8.0 < hop[0] < 15.0  # the modes they are meant to be
-    dt = float(tr.t[1] - tr.t[0])
-    # the body's motion shows the bounce (the hop in it is 1 % of it: its pole is then only
-    # good to 3e-6), the axle's both
-    for signal, modes in ((tr.z_body, (body,)), (tr.z_axle, (body, hop))):
-        poles = free_decay_poles(np.asarray(signal), dt)
-        for f_ref, s_ref in modes:
-            f, s, _ = min(poles, key=lambda q: abs(q[0] - f_ref))
-            assert f == pytest.approx(f_ref, rel=1e-6) and s == pytest.approx(s_ref, rel=1e-6), (poles, body, hop)
-    assert float(tr.z_body[-1]) == pytest.approx(0.0, abs=2e-4)  # it returns to the static height
+    # Tsit5 (5th order) to 1e-6; the default RKC2 (2nd order) to its (omega h)^2 ~ 4e-5 at the hop
+    for solver, tol in ((Solver(method="tsit5"), 1e-6), (Solver(), 1e-4)):
+        tr = jax.jit(make_simulator(rig, RRT10, 1.5, 1000.0, solver, initial=lifted))(frey, qc, FLAT)
+        assert bool(tr.ok)
+        dt = float(tr.t[1] - tr.t[0])
+        # the body's motion shows the bounce (the hop in it is 1 % of it: its pole is then only
+        # good to 3e-6), the axle's both
+        for signal, modes in ((tr.z_body, (body,)), (tr.z_axle, (body, hop))):
+            poles = free_decay_poles(np.asarray(signal), dt)
+            for f_ref, s_ref in modes:
+                f, s, _ = min(poles, key=lambda q: abs(q[0] - f_ref))
+                assert f == pytest.approx(f_ref, rel=tol) and s == pytest.approx(s_ref, rel=tol), (poles, body, hop)
+        assert float(tr.z_body[-1]) == pytest.approx(0.0, abs=2e-4)  # it returns to the static height
 
 
 def test_quarter_car_bump_lifts_the_axle_and_shakes_the_wheel_more(frey):

@@ -150,6 +150,9 @@ def test_stiff_rotation_makes_theta_rigid(case):
     influential and the suggestion is the RRT8 form (rigid theta)."""
     b, win, run_f, run_r = case
     p = b.params.replace(k_theta=1e3 * float(b.params.k_theta))
+    # the wind-up mode now rings 30x faster: the solve's stages must hold it (RKC2's region is narrow
+    # along the imaginary axis)
+    run_f, run_r = (S.simulator(b, mode=m, params=p) for m in ("forward", "reverse"))
     j = S.feature_jacobian(run_f, p, b.qc, b.road, NAMES, win)
     pt = S.perturbation_study(run_r, p, b.qc, b.road, NAMES, win)
     r = S.rank(NAMES, j.J, pt.perturbed - pt.base, S.feature_scales(j.values, j.static, b.scenario.load))

@@ -661,7 +661,7 @@ def batch_simulator(duration: float, sample_rate: float, dt: float, t_start: flo
     member. The road tables `w, tan_beta, dwdx` are (members, n): member m's road is row m.
     """
     template = QuarterCar(speed=1.0, load=0.0, x_start=0.0)  # its leaves are replaced by each member's
-    sim = make_simulator(template, RRT10, duration, sample_rate, Solver(dt=dt), t_start=t_start)
+    sim = make_simulator(template, RRT10, duration, sample_rate, Solver(dt=dt, method="tsit5"), t_start=t_start)  # as published
 
     def member(p, qc, w, tan_beta, dwdx, rig):
         tr = sim(p, qc, EffectiveRoad(x0=x0, dx=dx, w=w, tan_beta=tan_beta, dwdx=dwdx), rig)

@@ -3,14 +3,14 @@ r"""The rigid ring + tread mass model (RRT10, RRT8, RRT7) behind the model inter
 One class serves the three variants: a variant is data (its [`Couplings`][]: which
 rim-ring coupling is rigid, which parameter is absent). The physics is in
 `jaxtyre.models.rigid_ring` (state equations), the rigs in `jaxtyre.rigs`, the
-integration in `jaxtyre.simulate` (diffrax, fixed-step Tsit5).
+integration in `jaxtyre.simulate` (diffrax, fixed-step RKC2: `jaxtyre.rkc`).
 
 - **Road**: the effective road of the two-cam elliptical enveloping filter
   (`jaxtyre.road.envelope`), built once from the profile with the tyre's cams.
 - **Start**: the exact static equilibrium on the rig (`rigs.FixedAxle.initial`,
   `rigs.QuarterCar.initial`), free rolling at the rig's speed.
-- **Step**: `--dt`, or the default 1e-4 s, checked against the fastest eigenvalue of
-  the linearised tyre (`scenario.check_step`).
+- **Step**: `--dt`, or the default 1e-4 s (set by accuracy); RKC2's stages from the
+  spectrum of the linearised tyre (`scenario.step_stages`).
 - **Solve**: `simulate.make_simulator`, jitted once per build; the rig's speed, load and
   start position are leaves passed at call time.
 """
@@ -41,7 +41,8 @@ class RigidRingSolver:
 
     run: object
     run_fwd: object
-    window: object = None  # rigid_ring_geometry.GeometryWindow when the cams are rebuilt in the solve
+    window: object = None
+    spec: Solver = Solver()  # how `run` integrates: RKC2's step and stages (scenario.step_stages)  # rigid_ring_geometry.GeometryWindow when the cams are rebuilt in the solve
 
 
 class RigidRingModel(AbstractTyreModel):
@@ -87,6 +88,12 @@ class RigidRingModel(AbstractTyreModel):
 
         return check_step(scn, params, self.couplings)
 
+    def step_and_stages(self, scn, params) -> tuple[float, int]:
+        """`(dt, stages)` of RKC2 for this test (`scenario.step_stages`)."""
+        from ..scenario import step_stages
+
+        return step_stages(scn, params, self.couplings)
+
     def rig_at(self, b: Built, speed):
         t_obs = dict(b.info).get("t_obstacle")
         x_start = b.rig.x_start if t_obs is None else -speed * t_obs
@@ -115,7 +122,7 @@ class RigidRingModel(AbstractTyreModel):
             scn = dataclasses.replace(scn, model=self.name)
         check_common(scn)
         p, qc = self.default_params(scn)
-        dt = self.stable_step(scn, p, None, None)
+        dt, stages = self.step_and_stages(scn, p)
         profile, eff, x_start, z_start = build_road(scn, p)
         if getattr(scn, "contact", "cams") != "cams":  # the area contact's effective road instead of the cams'
             if geometry or self.geometry:
@@ -128,7 +135,7 @@ class RigidRingModel(AbstractTyreModel):
         t_obs = float(scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
         lo_hi = speed_range(scn, p) if builtin else speed_range(scn, p, float(profile.x[-1]), x_start)
         rig = make_rig(scn.rig, scn.speed, scn.load, x_start, z_start, drive=scn.drive(), drum_radius=scn.drum_radius)
-        solver = Solver(dt=dt)
+        solver = Solver(dt=dt, stages=stages)
         # the flat lead-in may be skipped for every speed of the range: a built-in obstacle is
         # passed at t_obstacle (the slowest speed reaches the busy road last: x_start = -V t_obs),
         # a road file starts at its first x (the fastest speed reaches it first)
@@ -152,13 +159,14 @@ class RigidRingModel(AbstractTyreModel):
         run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, t_start=t_start))
         run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver,
                                          adjoint=diffrax.ForwardMode(), t_start=t_start))
-        info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs), ("solver", "diffrax Tsit5, fixed step"))
-        return Built(model, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd, window), info)
+        info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs), ("solver", f"diffrax RKC2 ({stages} stages), fixed step"))
+        return Built(model, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd, window, solver), info)
 
     def summary(self, b: Built) -> dict:
         out = {"removed_parameters": list(self.couplings.removed), "params": b.params.to_dict(),
                "quarter_car": b.extra.to_dict() if b.extra is not None else None,
-               "solver": {"kind": "fixed", "method": "Tsit5", "dt_s": b.dt, "t_start_s": b.t_start},
+               "solver": {"kind": "fixed", "method": "RKC2", "stages": b.solver.spec.stages, "dt_s": b.dt,
+                          "t_start_s": b.t_start},
                "contact": getattr(b.scenario, "contact", "cams")}
         if b.scenario.rig == "drum":  # the contact the tyre has on the drum (road.drum.on_drum)
             from ..road.drum import on_drum
