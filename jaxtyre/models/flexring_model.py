@@ -51,7 +51,8 @@ class FlexSolver:
     """The compiled pieces of one build."""
 
     run: object  # make_flex_simulator's run(p, road, q0, qd0, rig) (not jitted: solve is)
-    solve: object  # jitted (params, rig, road, guess) -> (Trace, energy)
+    solve: object  # jitted solve_fn
+    solve_fn: object  # (params, rig, road, start: FlexStart) -> (Trace, q at each sample), `make_solve`
     ts: np.ndarray  # s, output samples
     omega_max: float  # rad/s, fastest mode at the build's static state
     dt_limit: float  # s, the stability limit there
@@ -111,6 +112,21 @@ def steady_start(p, road, rig, guess):
 
     q0, converged = _traced_start(p, road, rig, guess)
     return q0, rolling_start(p, q0, rig.speed, rig.speed / p.r_belt), converged
+
+
+def make_solve(sim, ts):
+    """`solve(params, rig, road, start) -> (Trace, q at each sample)`: the traced steady-rolling
+    start (`steady_start`, from `start.q0`) and `sim` (`make_flex_simulator`'s run) on the
+    output samples `ts` (s). Pure: jit it, vmap it (`flexring_batch`), differentiate it."""
+    from ..flexring_sim import to_trace
+
+    def solve(params, rig_, road, start: FlexStart):
+        q0, qd0, converged = steady_start(params, road, rig_, start.q0)
+        outs, qs = sim(params, road, q0, qd0, rig_)
+        tr = to_trace(outs, ts, q0)
+        return tr._replace(ok=tr.ok & converged), qs
+
+    return solve
 
 
 class FlexRingModel(AbstractTyreModel):
@@ -185,7 +201,7 @@ class FlexRingModel(AbstractTyreModel):
     def build(self, scn) -> Built:
         from .. import road as roads
         from ..flexring_scenario import build_flex
-        from ..flexring_sim import FlexRig, to_trace
+        from ..flexring_sim import FlexRig
         from ..scenario import speed_range
 
         if scn.model != self.name:
@@ -205,15 +221,8 @@ class FlexRingModel(AbstractTyreModel):
         lo_hi = speed_range(scn, tp) if builtin else speed_range(scn, tp, float(fb["profile"].x[-1]), x_start)
         sim = fb["sim"]
         ts = np.asarray(_sample_times(scn))
-
-        def solve(params, rig_, road, start: FlexStart):
-            """(Trace, belt coordinates q at each sample)."""
-            q0, qd0, converged = steady_start(params, road, rig_, start.q0)
-            outs, qs = sim(params, road, q0, qd0, rig_)
-            tr = to_trace(outs, ts, q0)
-            return tr._replace(ok=tr.ok & converged), qs
-
-        solver = FlexSolver(sim, jax.jit(solve), ts, fb["omega_max"], fb["dt_limit"], fb["static"],
+        solve = make_solve(sim, ts)
+        solver = FlexSolver(sim, jax.jit(solve), solve, ts, fb["omega_max"], fb["dt_limit"], fb["static"],
                             fb["contact_length_m"])
         eff = roads.envelope(fb["profile"], tp.a_e, tp.b_e, tp.c_e, tp.l_s)
         info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs),

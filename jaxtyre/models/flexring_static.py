@@ -52,36 +52,61 @@ def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin, theta=0.0):
     return residual(y), jax.jacfwd(residual)(y)
 
 
+def _newton(p: FlexRingParams, road, load, x_r, spin, z_road, deflection_guess, theta):
+    r"""Newton's method of `static_solve` as one `lax.while_loop` (vmappable): `(y, steps, residual)`.
+
+    From the circle at the guessed deflection; each step solves $J\,\Delta y = -r$ and is cut to
+    2 mm of node travel (the contact set changes between iterations); it stops once
+    $\max|r| <$ 1e-6 of the load, or after `MAX_NEWTON` evaluations.
+    """
+    z_r = z_road + p.r_free - deflection_guess
+    X = circle(p, jnp.stack([x_r, z_r]), theta)
+    y0 = jnp.concatenate([X.reshape(-1), jnp.atleast_1d(z_r)])
+    tol = 1e-6 * jnp.maximum(load, 1.0)
+
+    def parts(y):
+        r, J = _newton_parts(p, road, y, x_r, load, spin, theta)
+        return r, J, jnp.max(jnp.abs(r))
+
+    def cond(c):
+        _, it, _, _, res = c
+        return (res >= tol) & (it < MAX_NEWTON - 1)
+
+    def body(c):
+        y, it, r, J, _ = c
+        step = jnp.linalg.solve(J, -r)
+        scale = jnp.minimum(1.0, 2e-3 / jnp.max(jnp.abs(step)))
+        y = y + scale * step
+        return (y, it + 1) + parts(y)
+
+    y, it, _, _, res = jax.lax.while_loop(cond, body, (y0, jnp.asarray(0)) + parts(y0))
+    return y, it, res
+
+
+_newton_jit = jax.jit(_newton)
+
+
 def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: float = 0.0,
                  z_road: float = 0.0, deflection_guess: float | None = None, theta: float = 0.0):
     """Static shape under `load` (N): returns `(q, info)`; `q` has the rim at $\\theta$ = `theta` (rad).
 
     `theta` turns the rim, and the belt's nodes with it, forward: the same tyre with its
     segments at another phase against the road (a whole segment, `p.dphi`, is the same shape).
+    The Newton iterations run compiled, in one call (`_newton`); `static_solve_batch` solves
+    many starts at once.
 
     Raises ValueError when Newton's method does not converge (residual above 1e-6 of the load).
     """
     n = 2 * p.n_seg
     guess = load / 2e5 if deflection_guess is None else deflection_guess
-    z_r = z_road + p.r_free - guess
-    X = circle(p, jnp.array([x_r, z_r]), theta)
-    y = jnp.concatenate([X.reshape(-1), jnp.array([z_r])])
-    tol = 1e-6 * max(load, 1.0)
-    res_norm = math.inf
-    for it in range(MAX_NEWTON):
-        r, J = _newton_parts(p, road, y, x_r, load, spin, theta)
-        res_norm = float(jnp.max(jnp.abs(r)))
-        if res_norm < tol:
-            break
-        step = jnp.linalg.solve(J, -r)
-        # limit a step to 2 mm of node travel: the contact set changes between iterations
-        scale = jnp.minimum(1.0, 2e-3 / jnp.max(jnp.abs(step)))
-        y = y + scale * step
-    else:
+    f = jnp.float64
+    y, it, res = _newton_jit(p, road, f(load), f(x_r), f(spin), f(z_road), f(guess), f(theta))
+    res_norm = float(res)
+    if not res_norm < 1e-6 * max(load, 1.0):
         raise ValueError(f"flexring static solve at load = {load:g} N did not converge "
                          f"(residual {res_norm:.3g} N after {MAX_NEWTON} Newton steps)")
     q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
-    return q, {"iterations": it, "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
+    return q, {"iterations": int(it), "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
 
 
 def contact_length(p: FlexRingParams, road, q) -> float:
@@ -143,10 +168,11 @@ def longest_step(p: FlexRingParams, road, q) -> tuple[float, float]:
     damping force taken at the half-step velocity; $\zeta_i = \phi_i^\top C \phi_i / (2\omega_i)$
     from the mass-normalised mode shapes.
     """
-    n = 2 * p.n_seg
-    K = np.asarray(_stiffness(p, road, q))
-    C = np.asarray(_damping(p, road, q))
-    m = p.m_node
+    return _step_limit(np.asarray(_stiffness(p, road, q)), np.asarray(_damping(p, road, q)), float(p.m_node))
+
+
+def _step_limit(K: np.ndarray, C: np.ndarray, m: float) -> tuple[float, float]:
+    """`longest_step`'s limit (s) and fastest frequency (rad/s) from the nodes' K, C and mass m."""
     w2, vec = np.linalg.eigh(0.5 * (K + K.T) / m)
     w = np.sqrt(np.maximum(w2, 1e-12))
     zeta = np.einsum("ik,ij,jk->k", vec, 0.5 * (C + C.T) / m, vec) / (2.0 * w)
@@ -189,3 +215,4 @@ def far_road():
     from .flexring import ContactRoad
 
     return ContactRoad(-2.0, 1.0, jnp.full(5, -10.0))
+

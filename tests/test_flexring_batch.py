@@ -1,0 +1,112 @@
+"""The flexible ring batch (`jaxtyre.models.flexring_batch`): many runs of one build at once.
+
+- every member of a batch over loads, speeds and belt phases is the single run of its own
+  build (same start, step and trace; batched arithmetic may differ in the last bits only);
+- a batch over loads carries each member's own static load on the flat lead-in (the fixed
+  axle is set where the member's load is carried);
+- shared leaves enter once, differing ones are stacked.
+
+Small and fast: 50 segments (the fewest a tyre takes), 0.05 s; no timing assertions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import jaxtyre as jt
+from jaxtyre.models.flexring_batch import build_batch, stack_members
+
+SEG = 50
+DUR = 0.05
+
+
+@pytest.fixture(scope="module")
+def built():
+    # the cleat at the end of the run: the first 30 ms roll on the flat lead-in at 30 km/h
+    return jt.build(jt.Scenario(model="flexring", segments=SEG, duration=DUR, t_obstacle=DUR, speed_kmh=30.0))
+
+
+@pytest.fixture(scope="module")
+def batch(built):
+    fb = build_batch(built, loads=[5778.0, 4000.0, 5000.0], thetas=[0.0, 0.0, 0.3 * built.params.dphi])
+    return fb, fb()
+
+
+def _single(b, load, theta):
+    """The single run of `b`'s compiled solve from the start a build at `load` with the belt turned by
+    `theta` has (the rig carrying `load`, `static_solve(..., theta=)`)."""
+    import equinox as eqx
+
+    from jaxtyre.flexring_sim import rolling_start
+    from jaxtyre.models.flexring_model import FlexStart
+    from jaxtyre.models.flexring_static import static_solve
+
+    p, V = b.params, b.scenario.speed
+    rig = eqx.tree_at(lambda r: r.load, b.rig, load)
+    q0, _ = static_solve(p, b.road, load, x_r=float(rig.x_start), spin=V / p.r_belt, z_road=float(rig.z_road0),
+                         theta=theta)
+    return b.solver.solve(p, rig, b.road, FlexStart(q0, rolling_start(p, q0, V, V / p.r_belt)))[0]
+
+
+def _same(one, m, what):
+    assert bool(one.ok) and bool(m.ok), what
+    np.testing.assert_array_equal(np.asarray(one.t), m.t)
+    np.testing.assert_array_equal(np.asarray(one.x), m.x)
+    for name in ("Fx", "Fz", "Fz_road"):
+        a, c = np.asarray(getattr(one, name)), getattr(m, name)
+        scale = float(np.max(np.abs(a)))
+        assert float(np.max(np.abs(a - c))) <= 1e-12 * scale, (what, name, float(np.max(np.abs(a - c))), scale)
+
+
+def test_members_equal_their_single_runs(built, batch):
+    fb, tr = batch
+    assert len(fb) == 3 and fb.dt == built.dt and fb.devices >= 1
+    _same(built(), fb.member(tr, 0), "member 0 = the build's own run")
+    _same(_single(built, 4000.0, 0.0), fb.member(tr, 1), "member 1")
+    _same(_single(built, 5000.0, 0.3 * built.params.dphi), fb.member(tr, 2), "member 2 (belt turned)")
+    # member 1 is also the run of its own build at 4000 N (same start, step and solve)
+    b = jt.build(jt.Scenario(model="flexring", segments=SEG, duration=DUR, t_obstacle=DUR, speed_kmh=30.0, load=4000.0))
+    assert b.dt == fb.dt
+    _same(b(), fb.member(tr, 1), "member 1 = the 4000 N build's run")
+
+
+def test_a_batch_over_speeds_is_its_members(built):
+    fb = build_batch(built, speeds_kmh=[30.0, 40.0])
+    tr = fb()
+    assert fb.members[1]["speed_kmh"] == 40.0
+    x = np.asarray(tr.x)
+    # the wheel travels at each member's speed
+    np.testing.assert_allclose(x[:, -1] / DUR, np.array([30.0, 40.0]) / 3.6, rtol=1e-9)
+    _same(built(), fb.member(tr, 0), "speed member 0")
+
+
+def test_each_member_carries_its_own_load_on_the_flat(batch):
+    fb, tr = batch
+    t = np.asarray(tr.t)[0]
+    flat = t < 0.02  # the cleat meets the contact after 0.03 s
+    for i, m in enumerate(fb.members):
+        fz = np.asarray(tr.Fz)[i]
+        # at the start the static solve's load condition itself; rolling on, the mean within 1 %
+        # (the rolling fixed axle carries a little more than the static load, and the start
+        # rings: +-1.1 % at 4000 N with 50 segments, docs/results/flexring.md)
+        assert abs(fz[0] / m["load_N"] - 1.0) < 1e-4, (i, fz[0], m["load_N"])  # measured <= 1.2e-5
+        assert abs(np.mean(fz[flat]) / m["load_N"] - 1.0) < 0.01, (i, np.mean(fz[flat]))
+        assert np.all(np.abs(fz[flat] / m["load_N"] - 1.0) < 0.03), (i, fz[flat].min(), fz[flat].max())
+    # a heavier load deflects the tyre more
+    d = [m["deflection_m"] for m in fb.members]
+    assert d[1] < d[2] < d[0]
+
+
+def test_shared_leaves_enter_once(built):
+    p = built.params
+    stacked, axes = stack_members([p, p.replace(k_r=2.0 * p.k_r)])
+    assert axes.k_r == 0 and np.asarray(stacked.k_r).shape == (2,)
+    assert axes.k_t is None and stacked.k_t is p.k_t
+
+
+def test_bad_members_are_refused(built):
+    with pytest.raises(ValueError, match="speeds_kmh"):
+        build_batch(built, speeds_kmh=[30.0, 1e4])
+    with pytest.raises(ValueError, match="2 values for a batch of 3"):
+        build_batch(built, loads=[5000.0, 6000.0, 7000.0], speeds_kmh=[30.0, 31.0])
