@@ -120,7 +120,8 @@ def make_simulator(rig, cfg: Couplings, duration: float, sample_rate: float = DE
             ys, ok = _adaptive(solver, y0, args, ts_np[i0:], cfg, adjoint)
         if i0:  # the quiet lead-in: the static start held
             ys = jax.tree.map(lambda a, b: jnp.concatenate([jnp.broadcast_to(a, (i0,) + a.shape), b]), y0, ys)
-        trace = _outputs(r, cfg, p, qc, road, setup, jnp.asarray(ts_np), ys, ok)
+        trace = _outputs(r, cfg, p, qc, road, setup, jnp.asarray(ts_np, dtype=jnp.result_type(*jax.tree.leaves(y0))),
+                         ys, ok)
         return (trace, ys) if return_states else trace
 
     return run
@@ -151,7 +152,8 @@ def _fixed_steps(solver: Solver, y0, args, ts, cfg):
     h = interval / k
     method = solver.diffrax_solver()
     term = diffrax.ODETerm(_vector_field(cfg))
-    t_first = jnp.asarray(ts[0])
+    dtype = jnp.result_type(*jax.tree.leaves(y0))  # time in the state's precision (a float32 search)
+    t_first = jnp.asarray(ts[0], dtype=dtype)
 
     def step(carry, t):
         y, state = carry
@@ -164,7 +166,7 @@ def _fixed_steps(solver: Solver, y0, args, ts, cfg):
         return carry, carry[0]
 
     state0 = method.init(term, t_first, t_first + h, y0, args)
-    _, ys = jax.lax.scan(sample, (y0, state0), jnp.asarray(ts[:-1]))
+    _, ys = jax.lax.scan(sample, (y0, state0), jnp.asarray(ts[:-1], dtype=dtype))
     return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
 
 

@@ -275,13 +275,14 @@ def static_state(p: TyreParams, load, speed, z_road=0.0) -> tuple[TyreState, jnp
     $F_n = F_{vr} + m_t g$, so the deflection of the axle is
     $\delta = F_z/k_z + (F_z + m_b g)/k_{vr} + (F_z + (m_b + m_t) g)/k_c$.
     """
-    load = jnp.asarray(load, dtype=float)
+    dtype = jnp.result_type(p.k_z, load, float)  # float64, or float32 where every input is (a float32 search)
+    load = jnp.asarray(load, dtype=dtype)
     f_vr = load + p.m_ring * G
     f_n = f_vr + p.m_tread * G
     z_t = z_road - f_n / p.k_contact
     z_b = z_t + p.r_free - f_vr / p.k_vr
     z_r = z_b - load / p.k_z
-    w = jnp.asarray(speed, dtype=float) / p.r_eff
+    w = jnp.asarray(speed, dtype=dtype) / p.r_eff
     zero = jnp.zeros_like(load)
     y = TyreState(
         dx=zero, vdx=zero, z_b=z_b, vz_b=zero, w_r=w + zero, w_b=w + zero, phi=zero,
