@@ -9,8 +9,9 @@ with adaptive Tsit5 at rtol 1e-10 (`benchmarks/solver_choice.REF_SOLVER`) from t
 - `peak_err`: max over members of max over (max Fz, min Fx, max Fx) of the relative error;
 - `trace_err`: max over members of the largest |error| of Fx, Fz over their range;
 - `rhs_per_sim_s`: right-hand-side evaluations per simulated second (the cost's driver);
-- `cpu_us_per_member_step`: CPU time of one vmapped call / (members x steps) (noisy on a
-  shared machine; the bench measures throughput properly).
+- `cpu_us_per_member_step` (JSON only): CPU time of one vmapped call / (members x steps); at 16
+  members the kernel launches dominate it, so it is no measure of cost: `make bench` measures
+  the throughput of RKC2 and Tsit5 side by side at the production population.
 
     .venv/bin/python experiments/step_methods.py docs/results   # ~3 min on 2 cores
 
@@ -86,19 +87,26 @@ def table(res) -> str:
            "Regenerate: `.venv/bin/python experiments/step_methods.py docs/results` (this page and "
            "`step_methods.json`). frey_ps2, cleat, 0.5 s, 2 kHz output, 16 parameter sets (the ten couplings "
            "log-uniform in [0.7, 1.3] x nominal); errors against adaptive Tsit5 at rtol 1e-10, the worst member. "
-           "CPU time is per member and step of one vmapped call, on a shared 2-core machine (indicative).",
+           "The cost is the right-hand-side evaluations per simulated second; the throughput of the chosen RKC2 "
+           "and of Tsit5 side by side is `make bench`'s (docs/results/benchmarks.md).",
            ""]
     for c in res["cases"]:
         out += [f"## {c['speed_kmh']:.0f} km/h, {c['load_N']:.0f} N ({c['members_losing_contact']} of {MEMBERS} members' "
                 f"treads leave the road; the build picks {c['build_stages']} stages)", "",
-                "| method | stages | dt (s) | RHS per simulated s | peak error | trace error / range | CPU us per member-step |",
-                "|---|---|---|---|---|---|---|"]
+                "| method | stages | dt (s) | RHS per simulated s | peak error | trace error / range |",
+                "|---|---|---|---|---|---|"]
         for r in c["rows"]:
             pe = f"{r['peak_err']:.2e}" if r["ok"] else "fails"
             te = f"{r['trace_err']:.2e}" if r["ok"] else "-"
-            out.append(f"| {r['method']} | {r['stages']} | {r['dt_s']:.3g} | {r['rhs_per_sim_s']:.0f} | {pe} | {te} | "
-                       f"{r['cpu_us_per_member_step']:.3f} |")
+            out.append(f"| {r['method']} | {r['stages']} | {r['dt_s']:.3g} | {r['rhs_per_sim_s']:.0f} | {pe} | {te} |")
         out.append("")
+    out += ["## What it decided", "",
+            "The default is RKC2 at 1e-4 s with the stages the spectrum asks for (3 here): half the right-hand "
+            "sides of Tsit5 at the same step. Where the contact stays closed its peak error is a few 1e-4 (the "
+            "issue's limit is 5e-3); where the tread leaves the road, every fixed step's error is that of the "
+            "contact switches, and RKC2's is no worse than Tsit5's. Longer steps (2.5e-4 s with 4 or 5 stages) "
+            "would halve the cost again on a closed contact but miss a peak by 20-25 % where it opens: the step "
+            "stays 1e-4 s, and a user who knows the contact stays closed may pass `--dt`.", ""]
     return "\n".join(out)
 
 
