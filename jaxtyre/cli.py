@@ -281,6 +281,9 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--series", default=None,
                    help="spring pairs in series searched as series stiffness and ratio, a:b[,c:d] "
                         "(e.g. k_z:k_vr,k_x:k_cr; default none)")
+    p.add_argument("--search-precision", default="float64",
+                   help="float64 or float32: the population search's solves in float32 (about 2x the members a "
+                        "second); the start, the result, the refinement and every report stay float64")
     p.add_argument("--algorithm", default="cma-es", help="cma-es or ga")
     p.add_argument("--loss", default="both", help="peaks, trace or both")
     p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate in normalised log space")
@@ -342,7 +345,7 @@ def cmd_fit(a) -> int:
                       generations=a.generations, refine_steps=a.refine_steps,
                       refine_patience=a.refine_patience, seed=a.seed, design=a.design,
                       restart_after=a.restart_after, std0=a.std0, n_starts=a.refine_starts,
-                      series=_series(a.series),
+                      series=_series(a.series), search_precision=a.search_precision,
                       algorithm=a.algorithm, loss=a.loss, lr=a.lr,
                       checkpoint=os.path.join(a.out, "checkpoint.npz"), resume=a.resume,
                       progress=not a.no_progress and distributed.is_main(),

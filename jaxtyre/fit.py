@@ -25,7 +25,7 @@ import numpy as np
 from . import features as feat
 from .failure import check_trace
 from . import distributed
-from .identify import (DEFAULT_FREE, Space, build_test, make_objective, member, population_evaluator, refine,
+from .identify import (DEFAULT_FREE, PRECISIONS, Space, build_test, make_objective, member, population_evaluator, refine,
                        search)
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
@@ -54,6 +54,7 @@ class FitOptions:
     design: Optional[int] = None  # Latin-hypercube generations over the free geometry ratios (None: 2 if any)
     restart_after: int = 0  # restart the strategy after this many generations without progress (0: never)
     series: tuple = ()  # ((a, b), ...): free springs in series searched as series stiffness and ratio
+    search_precision: str = "float64"  # "float32": the population search's solves in float32 (reports stay float64)
     refine_tol: float = 1e-3  # progress: the best smooth loss falls by this fraction
     tau_rel: float = DEFAULT_TAU_REL
     checkpoint: Optional[str] = None
@@ -229,15 +230,24 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None, held_out=()) 
         ratios = tyre_ratios(tests[0].built.scenario, base)
     space = Space.make(base, free, {**geometry, **(opts.bounds or {})} or None, check=check, ratios=ratios,
                        series=tuple(opts.series))
+    if opts.search_precision not in PRECISIONS:
+        raise ValueError(f"--search-precision {opts.search_precision!r} must be one of {', '.join(PRECISIONS)}")
     # one compiled evaluator for everything exact: it returns each member's forces too
     exact = make_objective(tests, space, base, opts.loss, with_forces=True)
     evaluate = population_evaluator(exact, opts.population)
     u0 = space.from_params(base)
+    one = evaluate  # what reports a point: float64
+
+    if opts.search_precision != "float64":  # the search in float32; start and result re-evaluated in float64
+        evaluate = population_evaluator(make_objective(tests, space, base, opts.loss, with_forces=True,
+                                                       precision=opts.search_precision), opts.population)
+        one = population_evaluator(exact, evaluate.devices)
 
     def evaluate_one(u):
-        """Exact loss and forces of one point (the population all at u: no compile of its own)."""
-        losses, forces = evaluate(np.tile(np.asarray(u, float), (opts.population, 1)))
-        return float(np.asarray(losses)[0]), member(evaluate, forces, 0)
+        """Exact float64 loss and forces of one point (the population all at u: no compile of its own)."""
+        n = opts.population if one is evaluate else one.devices
+        losses, forces = one(np.tile(np.asarray(u, float), (n, 1)))
+        return float(np.asarray(losses)[0]), member(one, forces, 0)
 
     loss_initial, forces_initial = evaluate_one(u0)
     for t, (fx, fz, ok) in zip(tests, forces_initial):  # members may fail; the start may not
@@ -271,7 +281,10 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
                  design_dims=geo_dims or None, stall=opts.restart_after)
     t_search = time.perf_counter()
     u_best, loss_best, forces_best = res.best_u, res.best_loss, res.best_aux
-    if res.best_loss >= loss_initial:
+    if opts.search_precision != "float64":  # the report and the refinement's start in float64
+        loss_best, forces_best = evaluate_one(u_best)
+    loss_search = float(loss_best)
+    if loss_best >= loss_initial:
         u_best, loss_best, forces_best = u0, loss_initial, forces_initial
     refined = None
     if opts.refine_steps > 0:
@@ -321,9 +334,11 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
         "history": res.history, "refine_history": refined.history if refined else [],
         "tests": per_test,
         "summary": {
-            "loss_initial": loss_initial, "loss_search": float(res.best_loss),
+            "loss_initial": loss_initial, "loss_search": loss_search,
+            "search_precision": opts.search_precision,
+            **({"loss_search_in_search_precision": float(res.best_loss)} if opts.search_precision != "float64" else {}),
             "loss_refined": refined.loss if refined else None, "loss_final": loss_final,
-            "refinement_gain": (float(res.best_loss) - loss_final) / float(res.best_loss) if refined and res.best_loss > 0 else 0.0,
+            "refinement_gain": (loss_search - loss_final) / loss_search if refined and loss_search > 0 else 0.0,
             "evaluations": res.evaluations + (refined.evaluations if refined else 0),
             "population": opts.population, "generations": opts.generations, "refine_steps": opts.refine_steps,
             "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,

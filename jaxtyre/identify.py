@@ -271,17 +271,38 @@ class Test:
     target: Target
     offset: tuple = (0.0, 0.0)  # (dFx, dFz) N added to the measurement (`measurement.steady_offsets`)
 
-    def forces(self, p, forward_mode: bool = False):
-        """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag."""
-        tr = self.built(p, mode="forward" if forward_mode else "reverse")
+    def forces(self, p, forward_mode: bool = False, built=None):
+        """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag (`built`: this
+        test's build in another precision, `identify.in_precision`)."""
+        tr = (self.built if built is None else built)(p, mode="forward" if forward_mode else "reverse")
         fx = jnp.interp(self.target.t, tr.t, tr.Fx)
         fz = jnp.interp(self.target.t, tr.t, tr.Fz)
         return fx, fz, tr.ok
 
 
+PRECISIONS = ("float64", "float32")
+
+
+def in_precision(tree, precision: str):
+    """`tree` with every floating leaf (arrays and Python floats) in `precision` ("float64": unchanged);
+    static fields, integers and booleans stay."""
+    if precision == "float64":
+        return tree
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision {precision!r} must be one of {', '.join(PRECISIONS)}")
+    dtype = jnp.dtype(precision)
+
+    def cast(x):
+        if isinstance(x, float):
+            return jnp.asarray(x, dtype=dtype)
+        return x.astype(dtype) if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    return jax.tree_util.tree_map(cast, tree)
+
+
 def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
                    smooth_tau: Optional[float] = None, forward_mode: bool = False,
-                   with_forces: bool = False, with_exact: bool = False) -> Callable:
+                   with_forces: bool = False, with_exact: bool = False, precision: str = "float64") -> Callable:
     """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None).
 
     The free parameters `u` replace those of each test's own built tyre (so tests at
@@ -293,20 +314,25 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
     `with_forces`: `f(u) -> (loss, forces)`, `forces` a tuple over the tests of
     `(Fx, Fz, ok)` at the measured samples (the loss is the same, bitwise; `fit` reports
     from these instead of compiling single simulations). With both: `(smooth, (exact, forces))`.
+    `precision="float32"`: every test's road, rig and parameters in float32, so the whole solve
+    runs in float32 (SIMD lanes twice as wide); the loss against the float64 measurement is
+    still summed in float64. For ranking a population (`fit --search-precision float32`), not for
+    reporting or gradients.
     """
     if kind not in LOSS_KINDS:
         raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
+    runs = [in_precision(t.built, precision) for t in tests]  # the solves' data in the search's precision
 
     def clean(total, ok):
         return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
 
     def f(u):
         total, total_exact, ok, forces = 0.0, 0.0, True, []
-        for t in tests:
+        for t, built in zip(tests, runs):
             # the free parameters on each test's own tyre: the load-dependent ones (contact
             # half length, cam spacing, tread mass, ...) stay those of the test's load
-            p = space.to_params(u, t.built.params, t.built.scenario.load)
-            fx, fz, ok_t = t.forces(p, forward_mode)
+            p = in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision)
+            fx, fz, ok_t = t.forces(p, forward_mode, built)
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             if with_exact:  # no tangents needed through the exact loss
                 total_exact = total_exact + loss(t.target, jax.lax.stop_gradient(fx), jax.lax.stop_gradient(fz), kind)

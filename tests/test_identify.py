@@ -265,3 +265,26 @@ def test_series_pair_coordinates_hold_the_series_stiffness_along_the_ratio():
         Space.make(base, names, series=(("k_z", "c_q"),))
     with pytest.raises(ValueError, match="more than one pair"):
         Space.make(base, names, series=(("k_z", "k_vr"), ("k_vr", "k_x")))
+
+
+def test_float32_search_ranks_like_float64(measured):
+    """The float32 objective (`--search-precision float32`) runs the solves in float32 and gives the
+    float64 loss to within float32's rounding: forces good to ~1e-5 of their range against residuals
+    of ~1 % make the loss good to a few 1e-3; the ranking of a population whose losses differ by
+    more than that is the same."""
+    from jaxtyre.identify import in_precision
+
+    tests, base, space = _problem(measured["noisy"])
+    b32 = in_precision(tests[0].built, "float32")
+    assert b32.road.w.dtype == jnp.float32 and tests[0].built.road.w.dtype == jnp.float64
+    u0 = space.from_params(base)
+    U = np.clip(u0 + 0.1 * np.random.default_rng(3).standard_normal((6, u0.size)), 0, 1)
+    f64 = jax.jit(jax.vmap(make_objective(tests, space, base, "both")))
+    f32 = jax.jit(jax.vmap(make_objective(tests, space, base, "both", with_forces=True, precision="float32")))
+    l64 = np.asarray(f64(U))
+    l32, _ = f32(U)
+    tr = b32(in_precision(base, "float32"))
+    assert tr.Fx.dtype == jnp.float32 and tr.Fz.dtype == jnp.float32  # the solve runs in float32
+    rel = np.abs(np.asarray(l32) / l64 - 1)
+    assert np.all(rel > 0) and np.all(rel < 1e-2), rel  # not the float64 numbers, but close to them
+    assert np.array_equal(np.argsort(np.asarray(l32)), np.argsort(l64))

@@ -104,8 +104,8 @@ class RigidRingModel(AbstractTyreModel):
         road = b.road
         if b.solver.window is not None:  # the cams from the call's parameters (rigid_ring_geometry)
             road = effective_road(b.profile, b.solver.window, params.a_e, params.b_e, params.c_e, params.l_s)
-        if rig is b.rig:  # the rig as built: its values are the compiled function's constants
-            return run(params, b.extra, road)
+        # the rig always as leaves (speed, load, start): one compiled form for every call, and a
+        # build cast to float32 (`identify.in_precision`) solves in float32 throughout
         return run(params, b.extra, road, rig)
 
     def with_geometry(self, bounds: dict, p) -> "RigidRingModel":
