@@ -29,6 +29,9 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
 - **accuracy** (`peak_force_rel_err`): max over (max Fz, min Fx, max Fx) of the relative
   difference between member 0 of the measured jaxtyre batch and adaptive Tsit5 at
   rtol 1e-10 (`solver_choice.REF_SOLVER`, integrated from t = 0); the same for scipy.
+- **float32 search** (`float32`, `ratio_vs_scipy_float32_search`): the same population with the
+  build cast to float32 (`identify.in_precision`), as `fit --search-precision float32` ranks its
+  members; member 0's peak error against the float64 reference.
 - **same path, elsewhere**: the headline re-measured in `--spread-runs` fresh processes
   (population <= 1024; one XLA CPU device is not a steady figure, see the README), and with
   one XLA device per core in a subprocess (`all_cores`; `--skip-all-cores`).
@@ -568,23 +571,6 @@ def worker_fit(a):
             "devices": s["devices"], "jax_devices": len(jax.devices()), "peak_rss_mb": rss_mb()}
 
 
-def worker_float32(a):
-    """The headline population in float32 (JAXTYRE_FLOAT32=1 set by the caller): speed and member 0's peaks."""
-    import jax
-    import numpy as np
-
-    import jaxtyre  # noqa: F401
-    from jaxtyre.scenario import Scenario, build
-
-    assert not jax.config.jax_enable_x64, "run with JAXTYRE_FLOAT32=1"
-    b = build(Scenario())
-    jx, tr = jax_throughput(b, a.population, a.repeats)
-    f0 = peak_features(np.asarray(tr.Fz)[0], np.asarray(tr.Fx)[0])
-    return {"sims_per_s": jx["sims_per_s"], "compile_s": jx["compile_s"], "devices": jx["devices"],
-            "ok_fraction": jx["ok_fraction"], "peaks_member0": [float(v) for v in f0],
-            "dtype": str(np.asarray(tr.Fz).dtype)}
-
-
 def worker_flexring(a):
     """The 100-segment flexible ring cleat pass (frey_ps2, 10 km/h, 5778 N, 0.5 s) through the model
     interface (`jt.build(...)()`: the traced steady-rolling start and the Verlet scan): run time /
@@ -762,7 +748,7 @@ def main():
     ap.add_argument("--scaling-no-pinned", action="store_true",
                     help="skip the scaling run of 1 device pinned to one core")
     ap.add_argument("--out", default=os.path.join(HERE, "results"))
-    ap.add_argument("--worker", choices=("scaling", "fit", "profile", "flexring", "float32"), help=argparse.SUPPRESS)
+    ap.add_argument("--worker", choices=("scaling", "fit", "profile", "flexring"), help=argparse.SUPPRESS)
     ap.add_argument("--skip-float32", action="store_true", help="skip the float32 comparison")
     ap.add_argument("--skip-flexring", action="store_true", help="skip the flexible ring real-time factor")
     ap.add_argument("--pin-one-core", action="store_true", help=argparse.SUPPRESS)
@@ -776,7 +762,7 @@ def main():
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         _set_devices(a.cpu_devices)
         res = {"scaling": worker_scaling, "fit": worker_fit, "profile": worker_profile,
-               "flexring": worker_flexring, "float32": worker_float32}[a.worker](a)
+               "flexring": worker_flexring}[a.worker](a)
         print(json.dumps(res))
         return res
 
@@ -941,15 +927,25 @@ def main():
               f"{fit['refine_stopped_at']}); peak RSS {fit['peak_rss_mb']:.0f} MB; other jobs "
               f"{fit['cpu'].get('other_jobs_cores', float('nan')):.2f} cores", flush=True)
 
-    # ---- float32: what it would buy, side by side --------------------------------------------
+    # ---- float32: the search precision of `fit --search-precision float32`, side by side ------------
     f32 = None
     if not a.skip_float32:
-        f32 = run_worker("float32", ["--population", str(a.population), "--repeats", str(a.repeats),
-                                     "--cpu-devices", str(len(jax.devices()))], env_extra={"JAXTYRE_FLOAT32": "1"})
-        f32["peak_force_rel_err"] = peak_err(np.asarray(f32["peaks_member0"]), f_ref)
+        from jaxtyre.identify import in_precision
+
+        b32 = in_precision(b, "float32")  # road, rig and parameters in float32: the whole solve is
+
+        def run32(p, qc, road):
+            return b.run(in_precision(p, "float32"), qc, road, b32.rig)
+
+        f32, tr32 = jax_throughput(b32, a.population, a.repeats, run=run32)
+        f32["dtype"] = str(np.asarray(tr32.Fz).dtype)
+        f32["peak_force_rel_err"] = peak_err(peak_features(np.asarray(tr32.Fz)[0], np.asarray(tr32.Fx)[0]), f_ref)
         f32["speedup_vs_float64"] = f32["sims_per_s"] / jx["sims_per_s"]
-        print(f"float32 (same population and devices): {f32['sims_per_s']:.1f} sims/s ({f32['speedup_vs_float64']:.2f}x "
-              f"float64), peak error {f32['peak_force_rel_err']:.2e}, ok {f32['ok_fraction']:.1%}", flush=True)
+        f32["ratio_vs_scipy"] = f32["sims_per_s"] / scipy_sps
+        del tr32
+        print(f"float32 search path (same population and devices): {f32['sims_per_s']:.1f} sims/s "
+              f"({f32['speedup_vs_float64']:.2f}x float64, {f32['ratio_vs_scipy']:.0f}x scipy), peak error "
+              f"{f32['peak_force_rel_err']:.2e}, ok {f32['ok_fraction']:.1%} ({f32['dtype']})", flush=True)
 
     # ---- flexible ring ---------------------------------------------------------------------
     flex = None
@@ -996,7 +992,8 @@ def main():
         "tsit5_previous_default": tsit5,
         "demo": demo,
         "flexring": flex,
-        "float32": f32,
+        "float32": f32,  # the float32 search path (fit --search-precision float32)
+        "ratio_vs_scipy_float32_search": f32["ratio_vs_scipy"] if f32 else None,
         "rrt10_population_rtf": jx["sims_per_s"] * scn.duration,  # simulated s per wall s, whole population
         "compile_s": jx["compile_s"],
         "devices": jx["devices"],
@@ -1071,9 +1068,9 @@ def main():
                                                                    f"200 segments {g(flex and flex['200']['rtf'], '{:.2f}')}"),
         ("flexring_batch_rtf", g(flex and flex["batch"]["flexring_batch_rtf"], "{:.3f}"),
          f"per member at batch 64; target <= {TARGETS['flexring_batch_rtf']:g}"),
-        ("float32 sims/s", g(f32 and f32["sims_per_s"], "{:.1f}"),
-         "" if f32 is None else f"{f32['speedup_vs_float64']:.2f}x float64; peak error {f32['peak_force_rel_err']:.2e} "
-                                f"(not used: default float64)"),
+        ("float32 search: sims/s", g(f32 and f32["sims_per_s"], "{:.1f}"),
+         "" if f32 is None else f"{f32['speedup_vs_float64']:.2f}x float64, {f32['ratio_vs_scipy']:.0f}x scipy; peak "
+                                f"error {f32['peak_force_rel_err']:.2e} (fit --search-precision float32)"),
         ("compile_s", g(jx["compile_s"], "{:.1f}"), f"vmapped population {a.population}, no persistent cache"),
         ("cli cold compile_s", g(cli and cli["calls"][0]["compile_s"], "{:.1f}"), f"target <= {TARGETS['cli_cold_compile_s']:g}"),
         ("cli warm to first sim (s)", g(cli and cli["calls"][1]["to_first_simulation_s"], "{:.1f}"),

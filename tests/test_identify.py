@@ -141,7 +141,7 @@ def _write(path, text):
     return str(path)
 
 
-@pytest.mark.parametrize("case", ["missing", "unsorted", "nan", "bounds", "free", "free_cam"])
+@pytest.mark.parametrize("case", ["missing", "unsorted", "nan", "bounds", "free", "free_cam", "precision"])
 def test_fit_bad_input(measured, tmp_path, capsys, case):
     good = measured["noisy"]
     extra = []
@@ -154,6 +154,8 @@ def test_fit_bad_input(measured, tmp_path, capsys, case):
         meas = _write(tmp_path / "m.csv", "t_s,Fx_N,Fz_N\n" + "".join(f"{t / 100},0,{'nan' if t == 5 else 5778}\n" for t in range(20)))
     elif case == "bounds":
         extra = ["--bounds", _write(tmp_path / "b.toml", "k_x = [1e7, 1e6]\n")]
+    elif case == "precision":
+        extra = ["--search-precision", "float16"]
     elif case in ("free", "free_cam"):
         bad = {"free": "kz", "free_cam": "a_half"}[case]  # unknown; used only by the tyre derivation
         args = _fit_args(good, tmp_path / "out")
@@ -167,7 +169,8 @@ def test_fit_bad_input(measured, tmp_path, capsys, case):
     assert main(_fit_args(meas, tmp_path / "out", *extra)) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in err[0]
-    word = {"missing": "Fz_N", "unsorted": "increase", "nan": "finite", "bounds": "k_x"}[case]
+    word = {"missing": "Fz_N", "unsorted": "increase", "nan": "finite", "bounds": "k_x",
+            "precision": "float16"}[case]
     assert word in err[0]
     assert not (tmp_path / "out").exists()
 
