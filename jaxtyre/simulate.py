@@ -8,7 +8,7 @@ and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed
 Solver choice (measured: `experiments/step_methods.py`, docs/results/step_methods.md): a
 fixed step `dt = 1e-4` s of RKC2, the second-order Runge-Kutta-Chebyshev method
 (`jaxtyre.rkc`), with the fewest stages whose stability polynomial holds the linearised
-tyre's spectrum with a margin of 2 (`scenario.check_step`; 3 stages for the built-in
+tyre's spectrum with a margin of 2 (`scenario.step_stages`; 3 stages for the built-in
 tyres). The tyre's stiffness is a few fast, heavily damped (real) tread modes that RKC's
 long real stability interval covers in 3 evaluations a step where fixed-step Tsit5 needs 6
 at the same step. The step itself is set by accuracy, not stability: where the tread
@@ -179,10 +179,10 @@ def _adaptive(solver: Solver, y0, args, ts, cfg, adjoint):
     def vector_field(t, v, args_):
         return ravel_pytree(field(t, unravel(v), args_))[0]
 
+    controller = diffrax.PIDController(rtol=solver.rtol, atol=solver.atol)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), solver.diffrax_solver(), float(ts[0]), float(ts[-1]), solver.dt, y0_flat,
-        args=args, saveat=diffrax.SaveAt(ts=jnp.asarray(ts)), stepsize_controller=diffrax.PIDController(rtol=solver.rtol,
-                                                                                           atol=solver.atol),
+        args=args, saveat=diffrax.SaveAt(ts=jnp.asarray(ts)), stepsize_controller=controller,
         max_steps=solver.max_steps, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
