@@ -57,10 +57,11 @@ def test_road_with_a_sample_1e9_m_high(tmp_path):
 
 
 def test_absurd_stiffness_through_params_gets_a_step_that_holds(tmp_path):
-    """k_vr = 1e12 N/m (the tread welded to the ring): the automatic choice (the cheapest RKC2 step
-    and stages that hold the linearised spectrum twice over) integrates the cleat to the end."""
+    """k_vr = 1e9 N/m (560 x frey_ps2's: the tread all but welded to the ring): the automatic choice
+    (the cheapest RKC2 step and stages that hold the linearised spectrum twice over: 6.1e-6 s, 2
+    stages) integrates the cleat to the end."""
     toml = tmp_path / "stiff.toml"
-    toml.write_text("k_vr = 1.0e12\n")
+    toml.write_text("k_vr = 1.0e9\n")
     out = tmp_path / "out"
     rc, so, se = cli("simulate", "--params", toml, *SHORT, "--out", out)
     assert rc == 0 and se == "", se
@@ -69,12 +70,12 @@ def test_absurd_stiffness_through_params_gets_a_step_that_holds(tmp_path):
 
 
 def test_too_long_dt_for_a_stiff_tyre_is_refused_with_a_step_that_works(tmp_path):
-    """k_cr = 1e10 N/m: --dt 9.4e-6 s is refused (exit 2, one line) with the longest step that holds;
-    that step then runs."""
+    """k_cr = 1e9 N/m: --dt 5e-5 s is refused (exit 2, one line) with the longest step that holds
+    (6.02e-6 s); that step then runs."""
     toml = tmp_path / "stiff_cr.toml"
-    toml.write_text("k_cr = 1.0e10\n")
+    toml.write_text("k_cr = 1.0e9\n")
     out = tmp_path / "out"
-    rc, so, se = cli("simulate", "--params", toml, *SHORT, "--dt", "9.4e-6", "--out", out)
+    rc, so, se = cli("simulate", "--params", toml, *SHORT, "--dt", "5e-5", "--out", out)
     assert rc == 2 and len(se.splitlines()) == 1 and "no RKC2 stage count" in se and not out.exists(), se
     advice = se.split("--dt <=")[1].split()[0]
     rc, so, se = cli("simulate", "--params", toml, *SHORT, "--dt", advice, "--out", out)

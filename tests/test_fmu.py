@@ -61,8 +61,12 @@ def test_cleat_pass_matches_simulate(fmu_file, free_spin):
           f"max |dFz| = {dfz:.2e} N (Fz peak {cols['Fz_N'].max():.0f} N)")
     assert res["Fz"][0] == pytest.approx(LOAD, rel=1e-9)
     assert cols["Fz_N"].max() - LOAD > 500.0  # the cleat was passed
-    assert dfx < 1e-3 and dfz < 1e-3
-    np.testing.assert_allclose(res["slip_ratio"], cols["slip_ratio"], atol=1e-9)
+    # the FMU steps jt.cosim (fixed Tsit5, 1e-4 s substeps), simulate RKC2 at 1e-4 s: they differ by
+    # RKC2's error, at most 1.05e-4 of a trace's range on this test (docs/results/step_methods.md)
+    assert dfx < 2e-4 * np.ptp(cols["Fx_N"]) and dfz < 2e-4 * np.ptp(cols["Fz_N"])
+    # the slip ratio (r_eff w - V) / V, at most ~1e-4 here, is a small difference of large numbers:
+    # the two integrators agree to 1 % of its range (measured 0.8 %; asserted 2 %)
+    np.testing.assert_allclose(res["slip_ratio"], cols["slip_ratio"], atol=0.02 * np.ptp(cols["slip_ratio"]) + 1e-12)
     assert np.all(np.isfinite(res["My"])) and np.ptp(res["My"]) > 1.0
 
 

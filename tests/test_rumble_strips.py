@@ -8,6 +8,7 @@ Short durations keep it fast: the physics is the same, only fewer grooves are cr
 import csv
 import os
 
+import jax
 import numpy as np
 import pytest
 
@@ -17,6 +18,7 @@ from jaxtyre.experiments import EXPERIMENTS
 from jaxtyre.experiments import rumble_strips as R
 from jaxtyre.models.rigid_ring import RRT10
 from jaxtyre.scenario import Scenario, build
+from jaxtyre.simulate import Solver, make_simulator
 
 
 # --------------------------------------------------------------------------
@@ -357,7 +359,7 @@ def _single_build(case, tmp_path):
                    road_options=(("depth", case.depth), ("width", R.GROOVE_WIDTH), ("period", R.DEFAULT_PERIOD),
                                  ("count", n)))
     b = build(scn)
-    assert b.cfg is RRT10 and b.dt == 1e-4
+    assert b.cfg is RRT10 and b.dt <= 1e-4
     return b, cr
 
 
@@ -367,9 +369,12 @@ def test_batched_simulation_equals_single_runs(study, tmp_path):
     assert rr["ok"].all() and rr["members"] == 5
     ks = (0, 4)
     built = [_single_build(cases[k], tmp_path) for k in ks]
-    # same speed and strip length: the rigs are equal, so one compiled single-run simulator serves both
+    # same speed and strip length: the rigs are equal, so one compiled single-run simulator serves both;
+    # with the study's step and stages (the most any of its assumption sets needs)
     assert built[0][0].rig == built[1][0].rig
-    run = built[0][0].run
+    b0 = built[0][0]
+    run = jax.jit(make_simulator(b0.rig, b0.cfg, b0.scenario.duration, b0.scenario.sample_rate,
+                                 Solver(dt=rr["dt"], stages=rr["stages"]), t_start=b0.t_start))
     for k, (b, cr) in zip(ks, built):
         az_single = np.asarray(run(b.params, b.qc, b.road).az_axle)
         az_batch = rr["az"][0, k]

@@ -105,7 +105,7 @@ from ..models.rigid_ring import RRT10, G
 from ..params import QuarterCarParams
 from ..rigs import QuarterCar
 from ..road import DEFAULT_DX, EffectiveRoad, Profile, envelope, groove_radius, rumble
-from ..scenario import QUIET_MARGIN, STABLE_LAMBDA_DT, fastest_rate
+from ..scenario import QUIET_MARGIN, cheapest_step, fastest_rate, rkc_stages, spectrum
 from ..simulate import DEFAULT_DT, DEFAULT_SAMPLE_RATE, MAX_FORCE, Solver, make_simulator
 from ..tyres import FREY, REFERENCE_LOADS, TNO, VAN, series, tyre, vertical_modes
 
@@ -652,7 +652,8 @@ def _stack(trees, n: int | None = None):
 
 
 @functools.lru_cache(maxsize=8)
-def batch_simulator(duration: float, sample_rate: float, dt: float, t_start: float, x0: float, dx: float):
+def batch_simulator(duration: float, sample_rate: float, dt: float, t_start: float, x0: float, dx: float,
+                    stages: int = 3):
     """Jitted `f(p, qc, w, tan_beta, dwdx, rig) -> (az_axle, Fz_road, ok)`, vmapped over members (RRT10).
 
     One `simulate.make_simulator` on the ordinary `rigs.QuarterCar`: each member's speed, start position
@@ -661,7 +662,7 @@ def batch_simulator(duration: float, sample_rate: float, dt: float, t_start: flo
     member. The road tables `w, tan_beta, dwdx` are (members, n): member m's road is row m.
     """
     template = QuarterCar(speed=1.0, load=0.0, x_start=0.0)  # its leaves are replaced by each member's
-    sim = make_simulator(template, RRT10, duration, sample_rate, Solver(dt=dt, method="tsit5"), t_start=t_start)  # as published
+    sim = make_simulator(template, RRT10, duration, sample_rate, Solver(dt=dt, stages=stages), t_start=t_start)
 
     def member(p, qc, w, tan_beta, dwdx, rig):
         tr = sim(p, qc, EffectiveRoad(x0=x0, dx=dx, w=w, tan_beta=tan_beta, dwdx=dwdx), rig)
@@ -676,13 +677,23 @@ def van_tyre():
     return tyre(TYRE, load), load
 
 
-def choose_step(p, load: float) -> tuple[float, float]:
-    """(dt, |lambda|max): the default 1e-4 s if Tsit5 survives the tyre's fastest mode, else shorter."""
-    rate = fastest_rate(p, RRT10, load)
-    dt = DEFAULT_DT
-    while rate * dt > STABLE_LAMBDA_DT:
-        dt /= 2.0
-    return dt, rate
+def choose_step(p, load: float, sample_rate: float = DEFAULT_SAMPLE_RATE) -> tuple[float, float]:
+    """(dt, |lambda|max): the cheapest RKC2 step of at most 1e-4 s that divides the output interval
+    and holds the tyre's spectrum (`scenario.cheapest_step`, as a build chooses it)."""
+    ev = spectrum(p, RRT10, load)
+    fix = cheapest_step(ev, 1.0 / sample_rate, DEFAULT_DT)
+    if fix is None:
+        raise ValueError(f"the tyre's fastest mode (|lambda| = {fastest_rate(p, RRT10, load):.4g} 1/s) needs a "
+                         f"step shorter than any RKC2 step of the output interval holds")
+    return fix[0], fastest_rate(p, RRT10, load)
+
+
+def stages_of(tyres_, load: float, dt: float) -> int:
+    """RKC2's stages at `dt` that hold every tyre of the sets (the most any of them needs)."""
+    need = [rkc_stages(q, RRT10, load, dt) for q in tyres_]
+    if any(s is None for s in need):
+        raise ValueError(f"dt = {dt:g} s: no RKC2 stage count holds every tyre of the sets; use a shorter step")
+    return max(need)
 
 
 def _cases(cases: Sequence[Case], time_scale: float) -> list[Case]:
@@ -697,10 +708,11 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
     """
     p, load = van_tyre()
     tyres_ = [a.tyre(p) for a in sets]
-    steps = [choose_step(q, load) for q in tyres_]
+    steps = [choose_step(q, load, sample_rate) for q in tyres_]
     rate = max(r for _, r in steps)
     if dt is None:
         dt = min(d for d, _ in steps)
+    stages = stages_of(tyres_, load, dt)
     cases = _cases(cases, time_scale)
     duration = max(c.duration for c in cases)
     a_half = float(p.a_half)
@@ -760,7 +772,7 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
                      x_start=jnp.asarray(_take_pad(np.array([cr.x_start for *_, cr in members]), Mp)),
                      z_road0=jnp.zeros(Mp))
     t_start = T_CONTACT - QUIET_MARGIN
-    f = batch_simulator(float(duration), float(sample_rate), float(dt), float(t_start), x0, dx)
+    f = batch_simulator(float(duration), float(sample_rate), float(dt), float(t_start), x0, dx, stages)
     args = _shard((pb, qc, *tables, rig), Mp)
     t1 = time.perf_counter()
     compiled = f.lower(*args).compile()
@@ -785,7 +797,7 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
             lift[si, ci] = np.count_nonzero(fz_road[m, win] <= 0.0) / sample_rate  # s off the road
     t5 = time.perf_counter()
     return {
-        "p": p, "load": load, "dt": dt, "fastest_rate": rate, "cases": cases, "sets": list(sets),
+        "p": p, "load": load, "dt": dt, "stages": stages, "fastest_rate": rate, "cases": cases, "sets": list(sets),
         "duration": duration, "sample_rate": sample_rate, "t": ts, "az": az.reshape(S, C, -1),
         "fz_road": fz_road.reshape(S, C, -1), "ok": ok.reshape(S, C),
         "crossings": [[members[si * C + ci][3] for ci in range(C)] for si in range(S)],
@@ -1107,8 +1119,8 @@ def _assumptions_record(p, dt, rate, flex: dict | None) -> dict:
                            "derivation": "jaxtyre.models.flexring_tyres.flexring_tyre (as calibrated there)"}
     rec["road_elsewhere"] = "flat and smooth (no roughness between or around the grooves)"
     rec["suspension"] = "linear spring and damper (no bump stop, no rebound/compression asymmetry, no friction)"
-    rec["integration"] = {"rrt10": {"solver": "Tsit5, fixed step", "dt_s": dt, "fastest_mode_per_s": rate,
-                                    "lambda_dt": rate * dt, "stability_limit": STABLE_LAMBDA_DT}}
+    rec["integration"] = {"rrt10": {"solver": "RKC2, fixed step (scenario.cheapest_step)", "dt_s": dt,
+                                    "fastest_mode_per_s": rate, "lambda_dt": rate * dt}}
     if flex is not None:
         rec["integration"]["flexring"] = {"solver": "velocity Verlet + implicit friction (flexring_sim)",
                                           "dt_s": flex["dt"], "stability_limit_s": flex["dt_limit"]}
