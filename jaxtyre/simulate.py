@@ -140,12 +140,11 @@ def _fixed_steps(solver: Solver, y0, args, ts, cfg):
     with $h \le$ `solver.dt`), states at `ts` (the first is `y0`).
 
     Two nested `lax.scan`s over the diffrax solver's own `step` (the solver's state carries its
-    first-same-as-last slope). `diffeqsolve`'s loop would do the same steps with an output
-    search, a controller and an event check on every one: under `vmap` its `SaveAt(ts)`
-    bookkeeping alone cost more than a third of a three-stage step (measured:
-    `benchmarks/run.py` profile). JAX differentiates the scans in both modes (jvp and vjp); each
-    output interval is checkpointed, so reverse mode stores one state per sample and recomputes
-    the steps between.
+    first-same-as-last slope). `diffeqsolve`'s loop does the same steps with an output search, a
+    controller and an event check on every one: 1.10x the time under `vmap` (`make bench`'s
+    profile: 0.242 against 0.220 us per member and step, one core). JAX differentiates the scans
+    in both modes (jvp and vjp); each output interval is checkpointed, so reverse mode stores one
+    state per sample and recomputes the steps between.
     """
     interval = float(ts[1] - ts[0])
     k = max(1, int(math.ceil(interval / solver.dt - 1e-9)))
