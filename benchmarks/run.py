@@ -573,31 +573,10 @@ def worker_fit(a):
 
 def worker_flexring(a):
     """The 100-segment flexible ring cleat pass (frey_ps2, 10 km/h, 5778 N, 0.5 s) through the model
-    interface (`jt.build(...)()`: the traced steady-rolling start and the Verlet scan): run time /
-    simulated time; and the batch of 64 (`benchmarks/flexring_bench.measure`)."""
-    import jax
-
-    import jaxtyre as jt
+    interface, single and as a batch of 64 (`benchmarks/flexring_bench.measure`)."""
     from flexring_bench import measure
 
-    out = {"batch": measure(batch=64, duration=0.5)}
-    for n_seg in (100, 200):
-        scn = jt.Scenario(model="flexring", segments=n_seg)
-        t0 = time.perf_counter()
-        b = jt.build(scn)
-        t1 = time.perf_counter()
-        jax.block_until_ready(b())  # compiles and runs once
-        t2 = time.perf_counter()
-        runs = []
-        for _ in range(3):
-            t = time.perf_counter()
-            jax.block_until_ready(b())
-            runs.append(time.perf_counter() - t)
-        steps = b.solver.run.steps_per_sample * round(scn.duration * scn.sample_rate)
-        out[str(n_seg)] = {"build_s": t1 - t0, "compile_s": (t2 - t1) - min(runs), "run_s": runs,
-                           "rtf": min(runs) / scn.duration, "dt_s": b.dt, "steps": steps,
-                           "us_per_step": 1e6 * min(runs) / steps}
-    return out
+    return measure(batch=64, duration=0.5)
 
 
 def measure_demo():
@@ -951,10 +930,9 @@ def main():
     flex = None
     if not a.skip_flexring:
         flex = run_worker("flexring", [])
-        print(f"flexring cleat pass, 0.5 s: 100 segments {flex['100']['run_s'][0]:.3f}/{min(flex['100']['run_s']):.3f} s "
-              f"(rtf {flex['100']['rtf']:.2f}, {flex['100']['us_per_step']:.1f} us/step, compile {flex['100']['compile_s']:.1f} s); "
-              f"200 segments rtf {flex['200']['rtf']:.2f}; batch of 64: {flex['batch']['flexring_batch_rtf']:.3f} "
-              f"per member (single in the batch bench {flex['batch']['flexring_rtf']:.2f})", flush=True)
+        print(f"flexring cleat pass, 0.5 s, 100 segments: rtf {flex['flexring_rtf']:.3f} ({flex['us_per_step']:.1f} us "
+              f"per step, compile {flex['compile_s']:.1f} s); batch of {flex['batch']}: {flex['flexring_batch_rtf']:.4f} "
+              f"per member ({flex['batch_composition']['members']}, compile {flex['batch_compile_s']:.1f} s)", flush=True)
 
     # ---- scaling ---------------------------------------------------------------------------
     scaling = None
@@ -986,8 +964,8 @@ def main():
         "fit_peak_rss_mb": fit["peak_rss_mb"] if fit else None,
         "fraction_of_arithmetic_limit": arith.get("fraction_of_limit"),
         "demo_wall_s": demo["demo_wall_s"] if demo else None,
-        "flexring_rtf": flex["100"]["rtf"] if flex else None,  # run time / simulated time, 100 segments
-        "flexring_batch_rtf": flex["batch"]["flexring_batch_rtf"] if flex else None,  # per member, batch of 64
+        "flexring_rtf": flex["flexring_rtf"] if flex else None,  # run time / simulated time, 100 segments
+        "flexring_batch_rtf": flex["flexring_batch_rtf"] if flex else None,  # per member, batch of 64
         "arithmetic": arith,
         "tsit5_previous_default": tsit5,
         "demo": demo,
@@ -1028,8 +1006,8 @@ def main():
         "ratio_vs_scipy_ge_2000": bool(ratio >= TARGETS["ratio_vs_scipy_floor"]),
         "fit_wall_s_le_30": None if fit is None else bool(fit["fit_wall_s"] <= TARGETS["fit_wall_s"]),
         "demo_wall_s_le_60": None if demo is None else bool(demo["demo_wall_s"] <= TARGETS["demo_wall_s"]),
-        "flexring_rtf_le_0.25": None if flex is None else bool(flex["100"]["rtf"] <= TARGETS["flexring_rtf"]),
-        "flexring_batch_rtf_le_0.1": None if flex is None else bool(flex["batch"]["flexring_batch_rtf"]
+        "flexring_rtf_le_0.25": None if flex is None else bool(flex["flexring_rtf"] <= TARGETS["flexring_rtf"]),
+        "flexring_batch_rtf_le_0.1": None if flex is None else bool(flex["flexring_batch_rtf"]
                                                                     <= TARGETS["flexring_batch_rtf"]),
         "cli_cold_compile_le_20s": None if cli is None else bool(cli["calls"][0]["compile_s"] <= TARGETS["cli_cold_compile_s"]),
         "cli_warm_first_sim_le_5s": None if cli is None else bool(cli["calls"][1]["to_first_simulation_s"] <= TARGETS["cli_warm_first_sim_s"]),
@@ -1064,9 +1042,8 @@ def main():
                                                     f"target <= {TARGETS['peak_force_rel_err']:g}"),
         ("fit_wall_s", g(fit and fit["fit_wall_s"], "{:.1f}"), f"target <= {TARGETS['fit_wall_s']:g}"),
         ("fit_peak_rss_mb", g(fit and fit["peak_rss_mb"], "{:.0f}"), ""),
-        ("flexring_rtf", g(flex and flex["100"]["rtf"], "{:.2f}"), f"target <= {TARGETS['flexring_rtf']:g}; "
-                                                                   f"200 segments {g(flex and flex['200']['rtf'], '{:.2f}')}"),
-        ("flexring_batch_rtf", g(flex and flex["batch"]["flexring_batch_rtf"], "{:.3f}"),
+        ("flexring_rtf", g(flex and flex["flexring_rtf"], "{:.3f}"), f"100 segments; target <= {TARGETS['flexring_rtf']:g}"),
+        ("flexring_batch_rtf", g(flex and flex["flexring_batch_rtf"], "{:.4f}"),
          f"per member at batch 64; target <= {TARGETS['flexring_batch_rtf']:g}"),
         ("float32 search: sims/s", g(f32 and f32["sims_per_s"], "{:.1f}"),
          "" if f32 is None else f"{f32['speedup_vs_float64']:.2f}x float64, {f32['ratio_vs_scipy']:.0f}x scipy; peak "
