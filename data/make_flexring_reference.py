@@ -71,23 +71,27 @@ another job: 7 builds and 112 runs; STATS_JSON=FILE also writes the measured spr
 
 from __future__ import annotations
 
+import os
+
+# one BLAS thread: the static solves' LU (LAPACK via OpenBLAS) takes 1 ms alone but 20-70 ms when its
+# threads share 2 busy cores with XLA and other jobs; before NumPy or JAX load it
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import csv
 import io
 import json
 import math
-import os
 import sys
 import time
 
 import numpy as np
 
-import equinox as eqx
+import jax
 
 import jaxtyre  # noqa: F401
-from jaxtyre.flexring_sim import rolling_start
-from jaxtyre.models.flexring_model import FlexStart
-from jaxtyre.models.flexring_static import static_solve
-from jaxtyre.scenario import Scenario, simulate, trace_columns, trace_features
+from jaxtyre.model import build
+from jaxtyre.models.flexring_batch import build_batch
+from jaxtyre.scenario import Scenario, trace_columns, trace_features
 
 SPEEDS_KMH = (10.0, 20.0, 40.0)
 LOADS_N = (4000.0, 5778.0)
@@ -100,8 +104,9 @@ LEAD_IN_CHECK_S = 0.15  # s, the recorded flat lead-in summarised in the header
 SEGMENTS, BLOCKS = 100, 5
 N_PHASE = 16  # runs per file, the belt turned by k / N_PHASE of a segment (k = 0 .. N_PHASE - 1), averaged
 HERE = os.path.dirname(os.path.abspath(__file__))
-OUT = os.path.join(HERE, "flexring")
-OUT_HOLDOUT = os.path.join(HERE, "flexring_holdout")
+OUT_ROOT = os.environ.get("FLEXRING_REF_OUT") or HERE  # FLEXRING_REF_OUT=DIR writes DIR/flexring, DIR/flexring_holdout
+OUT = os.path.join(OUT_ROOT, "flexring")
+OUT_HOLDOUT = os.path.join(OUT_ROOT, "flexring_holdout")
 COLUMNS = ("t_s", "x_m", "Fx_N", "Fz_N", "Fz_road_N")
 AVERAGED = ("Fx_N", "Fz_N", "Fz_road_N")
 PEAKS = (("Fx max", "Fx_max_N"), ("Fx min", "Fx_min_N"), ("Fz max", "Fz_max_N"))
@@ -141,37 +146,36 @@ def ripple(t, y, f):
 def phase_runs(speed: float, load: float):
     """The `N_PHASE` full runs (trace columns, 0 .. `DURATION_S` + `LEAD_IN_S`), run 0's summary, the starts' info.
 
-    Run 0 is `jaxtyre simulate`'s run (`simulate`, the same path); run k restarts the same
-    build (same road, rig, step, compiled solve) from the steady-rolling static shape solved
-    with the rim at theta = k / N_PHASE of a segment angle: the belt's segments stand k/N_PHASE
-    of a segment further on at every moment, as if the cleat came that much of a segment
-    passing later, while the cleat is met at the same time and place.
+    One build (`jaxtyre.build`, the `jaxtyre simulate` command's) and one batch of its
+    `N_PHASE` runs (`flexring_batch.build_batch`, vmapped, the build's step): run k starts
+    from the steady-rolling static shape solved with the rim at theta = k / N_PHASE of a
+    segment angle, so the belt's segments stand k/N_PHASE of a segment further on at every
+    moment, as if the cleat came that much of a segment passing later, while the cleat is
+    met at the same time and place. Run 0 is the command's run (the batch's member 0 equals
+    the single run to rounding, `tests/test_flexring_batch.py`).
     """
     scn = Scenario(model="flexring", tyre="frey_ps2", rig="fixed-axle", road="cleat", speed_kmh=speed,
                    load=load, duration=DURATION_S + LEAD_IN_S, t_obstacle=T_OBSTACLE_S + LEAD_IN_S,
                    sample_rate=SAMPLE_RATE, segments=SEGMENTS, blocks=BLOCKS)
-    full, summary, b = simulate(scn)  # the same path as `jaxtyre simulate`
-    if not summary["ok"]:
-        raise RuntimeError(f"flexring run at {speed} km/h, {load} N failed")
+    b = build(scn)  # the same build as `jaxtyre simulate`
     p = b.params
-    spin = scn.speed / p.r_belt  # as the build's start
-    runs = [full]
-    starts = [{"theta_rad": 0.0, "deflection_m": summary["static"]["deflection_m"],
-               "z_axle_m": float(np.asarray(b.extra.q0)[-3])}]
-    for k in range(1, N_PHASE):
-        theta = k / N_PHASE * p.dphi
-        q0, info = static_solve(p, b.road, float(b.rig.load), x_r=float(b.rig.x_start), spin=spin,
-                                z_road=float(b.rig.z_road0), theta=theta)
-        bk = eqx.tree_at(lambda x: x.extra, b, FlexStart(q0, rolling_start(p, q0, scn.speed, spin)))
-        tr = bk()
-        if not bool(tr.ok):
+    fb = build_batch(b, thetas=[k / N_PHASE * p.dphi for k in range(N_PHASE)])
+    if fb.dt != b.dt:
+        raise RuntimeError(f"the phase runs' common step {fb.dt} s is not the build's {b.dt} s")
+    tr = jax.block_until_ready(fb())
+    runs = []
+    for k in range(N_PHASE):
+        m = fb.member(tr, k)
+        if not bool(m.ok):
             raise RuntimeError(f"flexring run at {speed} km/h, {load} N, phase {k}/{N_PHASE} failed")
-        cols = trace_columns(tr, scn.rig)
+        cols = trace_columns(m, scn.rig)
         for c in ("t_s", "x_m"):
-            if not np.array_equal(cols[c], full[c]):
+            if runs and not np.array_equal(cols[c], runs[0][c]):
                 raise RuntimeError(f"phase {k}: {c} differs from run 0")
         runs.append(cols)
-        starts.append({"theta_rad": theta, "deflection_m": info["deflection_m"], "z_axle_m": float(np.asarray(q0)[-3])})
+    summary = {"ok": True, "features": trace_features(runs[0]), **b.model.summary(b)}
+    starts = [{"theta_rad": m["theta_rad"], "deflection_m": m["deflection_m"],
+               "z_axle_m": float(np.asarray(fb.start.q0)[k, -3])} for k, m in enumerate(fb.members)]
     return runs, summary, starts
 
 
@@ -247,7 +251,7 @@ def write_set(out_dir: str, tests) -> None:
     os.makedirs(out_dir, exist_ok=True)
     rows = [make_one(s, l, out_dir) for s, l in tests]
     STATS.extend(rows)
-    rel = os.path.relpath(out_dir, os.path.dirname(HERE))
+    rel = os.path.join("data", os.path.basename(out_dir))  # as stored in the repository
     with open(os.path.join(out_dir, "index.csv"), "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["file", "speed_kmh", "load_N", "measured_arg", "command"])

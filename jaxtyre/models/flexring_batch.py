@@ -25,7 +25,7 @@ Per member, at build time (not the hot path):
 
 Leaves that are the same in every member (a shared parameter, the road) enter the vmapped
 solve once (`in_axes = None`, `stack_members`); the rest are stacked on a leading axis.
-With several JAX devices the batch is split over the most that divide $B$ evenly.
+The batch runs on one device (`vmapped` says why).
 """
 
 from __future__ import annotations
@@ -65,30 +65,16 @@ def stack_members(trees: Sequence[Any]):
     return treedef.unflatten(out), treedef.unflatten(axes)
 
 
-def _devices_for(n: int):
-    """The most devices (of `jax.devices()`) that divide `n` members evenly."""
-    devices = jax.devices()
-    k = max(d for d in range(1, len(devices) + 1) if n % d == 0)
-    return devices[:k]
-
-
 def vmapped(fun, in_axes, n: int):
-    """`jax.jit(jax.vmap(fun, in_axes))` and a `put(args)` that places the arguments: the
-    batched leaves split over `_devices_for(n)` (when more than one), the rest replicated."""
-    f = jax.jit(jax.vmap(fun, in_axes=in_axes))
-    devices = _devices_for(n)
-    if len(devices) == 1:
-        return f, lambda args: args, 1
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    """`jax.jit(jax.vmap(fun, in_axes))`, its `put(args)` and the number of devices it uses (1).
 
-    mesh = Mesh(np.array(devices), ("member",))
-    split, same = NamedSharding(mesh, PartitionSpec("member")), NamedSharding(mesh, PartitionSpec())
-
-    def put(args):
-        return jax.tree_util.tree_map(lambda x, a: jax.device_put(x, same if a is None else split), args,
-                                      in_axes, is_leaf=lambda x: x is None)
-
-    return f, put, len(devices)
+    One device: splitting the members over several XLA CPU devices (GSPMD sharding, or
+    `shard_map` with no communication at all) hung in the first call on this project's
+    2-core machine (every thread waiting on a futex, 2026-12-18, jax 0.10.2); the batch
+    stays on the default device until that is understood.
+    """
+    del n
+    return jax.jit(jax.vmap(fun, in_axes=in_axes)), lambda args: args, 1
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
