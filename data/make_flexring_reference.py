@@ -39,7 +39,7 @@ theta = k/16 of a segment angle (2 pi / 100), `static_solve(..., theta=)`, and o
 is run 0 (the same build, road, rig, step and compiled solve; the cleat at the same time and
 place, so the written samples stay at t = 0, 0.0005, ... s with the cleat at 0.25 s), as if the
 cleat came k/16 of a segment passing (2 pi r_belt / 100 / V) later. Run 0 is the `jaxtyre simulate`
-run as it is, the set's previous version of each file (bitwise at 40 km/h, 5778 N; the same
+run as it is (the batch's member 0: equal to rounding), the set's previous version of each file (bitwise at 40 km/h, 5778 N; the same
 peaks in all 7); a turn by a whole segment reproduces it within 2e-7 N (10 and 40 km/h,
 5778 N). The phase spread (max - min over the 16 runs) is 265-814 N in the
 Fx maximum, 159-522 N in the Fx minimum and 49-124 N in the Fz maximum (every file's header
@@ -65,8 +65,10 @@ Fz (t < 0.15 s) and their ripple, the model's discretisation, step and static fa
 parameters. Each folder's `index.csv` lists its files with their
 `--measured FILE@speed=..,load=..` options and run 0's command.
 
-Run: .venv/bin/python data/make_flexring_reference.py   (390-580 s on 2 cores shared with
-another job: 7 builds and 112 runs; STATS_JSON=FILE also writes the measured spreads to FILE)
+Run: .venv/bin/python data/make_flexring_reference.py   (664 s on 2 shared cores, 2026-12-18: 7
+builds, each file's 16 runs one vmapped batch, `flexring_batch.build_batch`; 1085 s as 112 single
+runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR writes the
+files into DIR/flexring and DIR/flexring_holdout instead, to compare)
 """
 
 from __future__ import annotations
