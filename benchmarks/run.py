@@ -929,7 +929,7 @@ def main():
     # ---- flexible ring ---------------------------------------------------------------------
     flex = None
     if not a.skip_flexring:
-        flex = run_worker("flexring", [])
+        flex = run_worker("flexring", [], env_extra={"OPENBLAS_NUM_THREADS": "1"})  # the static starts: flexring_bench
         print(f"flexring cleat pass, 0.5 s, 100 segments: rtf {flex['flexring_rtf']:.3f} ({flex['us_per_step']:.1f} us "
               f"per step, compile {flex['compile_s']:.1f} s); batch of {flex['batch']}: {flex['flexring_batch_rtf']:.4f} "
               f"per member ({flex['batch_composition']['members']}, compile {flex['batch_compile_s']:.1f} s)", flush=True)
