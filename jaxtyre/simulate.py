@@ -141,8 +141,8 @@ def _fixed_steps(solver: Solver, y0, args, ts, cfg):
 
     Two nested `lax.scan`s over the diffrax solver's own `step` (the solver's state carries its
     first-same-as-last slope). `diffeqsolve`'s loop does the same steps with an output search, a
-    controller and an event check on every one: 1.10x the time under `vmap` (`make bench`'s
-    profile: 0.242 against 0.220 us per member and step, one core). JAX differentiates the scans
+    controller and an event check on every one: 1.10-1.12x the time under `vmap` (`make bench`'s
+    profile: 0.242 against 0.220 and 0.233 against 0.208 us per member and step, one core). JAX differentiates the scans
     in both modes (jvp and vjp); each output interval is checkpointed, so reverse mode stores one
     state per sample and recomputes the steps between.
     """
