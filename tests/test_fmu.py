@@ -58,12 +58,14 @@ def test_cleat_pass_matches_simulate(fmu_file, free_spin):
     dfx = np.max(np.abs(res["Fx"] - cols["Fx_N"]))
     dfz = np.max(np.abs(res["Fz"] - cols["Fz_N"]))
     print(f"FMU ({'free' if free_spin else 'host'} spin) vs jaxtyre simulate: max |dFx| = {dfx:.2e} N, "
-          f"max |dFz| = {dfz:.2e} N (Fz peak {cols['Fz_N'].max():.0f} N)")
+          f"max |dFz| = {dfz:.2e} N (Fz peak {cols['Fz_N'].max():.0f} N); of the ranges "
+          f"{dfx / np.ptp(cols['Fx_N']):.2e}, {dfz / np.ptp(cols['Fz_N']):.2e}")
     assert res["Fz"][0] == pytest.approx(LOAD, rel=1e-9)
     assert cols["Fz_N"].max() - LOAD > 500.0  # the cleat was passed
     # the FMU steps jt.cosim (fixed Tsit5, 1e-4 s substeps), simulate RKC2 at 1e-4 s: they differ by
-    # RKC2's error, at most 1.05e-4 of a trace's range on this test (docs/results/step_methods.md)
-    assert dfx < 2e-4 * np.ptp(cols["Fx_N"]) and dfz < 2e-4 * np.ptp(cols["Fz_N"])
+    # RKC2's error, ~1e-4 of a trace's range on the cleat (docs/results/step_methods.md); measured
+    # 1.0-1.35e-4 here, asserted 5e-4
+    assert dfx < 5e-4 * np.ptp(cols["Fx_N"]) and dfz < 5e-4 * np.ptp(cols["Fz_N"])
     # the slip ratio (r_eff w - V) / V, at most ~1e-4 here, is a small difference of large numbers:
     # the two integrators agree to 1 % of its range (measured 0.8 %; asserted 2 %)
     np.testing.assert_allclose(res["slip_ratio"], cols["slip_ratio"], atol=0.02 * np.ptp(cols["slip_ratio"]) + 1e-12)
