@@ -8,7 +8,7 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
   over a population (default 2048) whose ten couplings are drawn log-uniformly in
   [0.7, 1.3] x frey_ps2 (`solver_choice.population`; member 0 is frey_ps2 itself), sharded
   over `jax.devices()` with a one-axis Mesh as `identify.population_evaluator` does. The
-  default fixed-step RKC2 (the build's stages, 3 for frey_ps2), dt 1e-4 s, from
+  default fixed-step RKC2 (the build's step and stages: 1e-4 s and 3 for frey_ps2), from
   `built.t_start`. AOT compile timed apart (`compile_s`, no persistent cache in this
   process); throughput = best of 2 calls.
 - **previous default** (`tsit5_previous_default`): the same population with fixed-step Tsit5

@@ -229,9 +229,9 @@ def check_samples(scn: "Scenario") -> int:
 def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
     """The scenario's integration step (s), checked against the output sampling and the tyre's fastest mode.
 
-    The step is set by accuracy (`Solver().dt`, 1e-4 s, unless `--dt`), the stages of RKC2 by
-    stability (`step_stages`); only a tyre so fast that `rkc.MAX_STAGES` stages cannot hold it
-    at the default step gets a shorter one.
+    Accuracy bounds the step (`Solver().dt`, 1e-4 s, unless `--dt`); without `--dt` it is the
+    cheapest RKC2 step of at most that which divides the output interval and holds the tyre's
+    spectrum (`cheapest_step`), its stages from the same rule (`step_stages`).
     """
     return step_stages(scn, p, cfg)[0]
 

@@ -6,10 +6,11 @@ and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed
 `jax.vmap`-ed over a population of parameter sets and differentiated.
 
 Solver choice (measured: `experiments/step_methods.py`, docs/results/step_methods.md): a
-fixed step `dt = 1e-4` s of RKC2, the second-order Runge-Kutta-Chebyshev method
-(`jaxtyre.rkc`), with the fewest stages whose stability polynomial holds the linearised
-tyre's spectrum with a margin of 2 (`scenario.step_stages`; 3 stages for the built-in
-tyres). The tyre's stiffness is a few fast, heavily damped (real) tread modes that RKC's
+fixed step of RKC2, the second-order Runge-Kutta-Chebyshev method (`jaxtyre.rkc`): the
+cheapest step of at most `dt = 1e-4` s that divides the output interval, with the fewest
+stages whose stability polynomial holds the linearised tyre's spectrum with a margin of 2
+(`scenario.step_stages`: frey_ps2 at 4 and 5.8 kN 1e-4 s with 3 stages; tno_205_60r15 and
+van_225_70r15c 8.3e-5 s with 2). The tyre's stiffness is a few fast, heavily damped (real) tread modes that RKC's
 long real stability interval covers in 3 evaluations a step where fixed-step Tsit5 needs 6
 at the same step. The step itself is set by accuracy, not stability: where the tread
 leaves the road (40 km/h over the cleat at 4000 N) a fixed step's error is that of the
@@ -36,7 +37,7 @@ from .models.rigid_ring import Couplings, slip_ratio
 from .rkc import RKC2
 
 DEFAULT_DT = 1.0e-4  # s
-DEFAULT_STAGES = 4  # RKC2 stages of `Solver()`: stable to |lambda| dt = 9.8 (a build picks its own, usually 3)
+DEFAULT_STAGES = 4  # RKC2 stages of `Solver()`: stable to |lambda| dt = 9.8 (a build picks its own: 2 to 4 for the built-in tyres)
 DEFAULT_SAMPLE_RATE = 2000.0  # Hz
 MAX_FORCE = 1.0e8  # N: a trace beyond it is a failed solve (the comparison is False for NaN too)
 
