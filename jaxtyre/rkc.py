@@ -113,13 +113,15 @@ def stages_for(eigenvalues, dt: float, margin: float = 1.0, damping: float = DAM
     if not np.all(np.isfinite(ev)):
         return None
     z = margin * dt * ev
-    stiff = np.abs(z) >= 1.0
+    return next((s for s in range(2, MAX_STAGES + 1) if holds(s, z, damping)), None)
+
+
+def holds(s: int, z, damping: float = DAMPING) -> bool:
+    r"""Whether `s` stages hold every $z = \lambda h$ (the rule of [`stages_for`][])."""
+    z = np.asarray(z, dtype=complex)
     with np.errstate(all="ignore"):  # far outside the region the polynomial overflows: not held
-        for s in range(2, MAX_STAGES + 1):
-            r = np.abs(stability(s, z, damping))
-            if np.all(r <= 1.0 + 1e-12) and np.all(r[stiff] <= 1.0 - damping / 4.0):  # as scenario.DAMPING_CHECK
-                return s
-    return None
+        r = np.abs(stability(s, z, damping))
+    return bool(np.all(r <= 1.0 + 1e-12) and np.all(r[np.abs(z) >= 1.0] <= 1.0 - damping / 4.0))
 
 
 def _combine(weights, trees):

@@ -46,7 +46,6 @@ STABLE_LAMBDA_DT = 2.5
 #: polynomial holds every eigenvalue of the linearised tyre scaled by this factor: the members
 #: of a population (a fit moves the dampers and springs) up to 2x faster than the nominal survive.
 STABILITY_MARGIN = 2.0
-DAMPING_CHECK = 0.25 * 2.0 / 13.0  # a stiff mode's |R_s| <= 1 - this (rkc.stages_for's rule)
 MAX_STEPS = 5_000_000  # integration steps in one run (--duration / --dt)
 MAX_SAMPLES = 1_000_000  # output samples in one run (--duration * --sample-rate)
 MAX_ROAD_SAMPLES = 20_000_000  # road grid samples (as road.profiles.MAX_SAMPLES)
@@ -182,7 +181,8 @@ def cheapest_step(eigenvalues, interval: float, dt_max: float, max_per_interval:
     a spectrum scaled down from one it holds, up to the small lobes at its edge: every
     answer is checked).
     """
-    from .rkc import MAX_STAGES, stages_for, stability
+    from .rkc import MAX_STAGES, stages_for
+    from .rkc import holds as rkc_holds
 
     ev = np.asarray(eigenvalues, dtype=complex).ravel()
     if not np.all(np.isfinite(ev)):
@@ -190,10 +190,7 @@ def cheapest_step(eigenvalues, interval: float, dt_max: float, max_per_interval:
     k0 = max(1, math.ceil(interval / dt_max - 1e-9))
 
     def holds(s, k):
-        z = STABILITY_MARGIN * (interval / k) * ev
-        with np.errstate(all="ignore"):
-            r = np.abs(stability(s, z))
-        return bool(np.all(r <= 1.0 + 1e-12) and np.all(r[np.abs(z) >= 1.0] <= 1.0 - DAMPING_CHECK))
+        return rkc_holds(s, STABILITY_MARGIN * (interval / k) * ev)
 
     best = None
     for s in range(2, MAX_STAGES + 1):

@@ -209,11 +209,13 @@ def simulator(b, cfg: Couplings | None = None, mode: str = "reverse", params=Non
         from .rkc import stages_for
 
         ev = spectrum(params, b.cfg if cfg is None else cfg, scn.load)
-        if stages_for(ev, solver.dt, STABILITY_MARGIN) is None:  # a shorter step (and its stages)
-            dt, stages = cheapest_step(ev, 1.0 / scn.sample_rate, solver.dt) or (solver.dt, solver.stages)
-        else:
-            dt, stages = solver.dt, stages_for(ev, solver.dt, STABILITY_MARGIN)
-        solver = dataclasses.replace(solver, dt=dt, stages=max(stages, solver.stages if dt == solver.dt else 0))
+        need = stages_for(ev, solver.dt, STABILITY_MARGIN)
+        if need is not None:
+            solver = dataclasses.replace(solver, stages=max(need, solver.stages))
+        else:  # no stage count holds it at this step: the cheapest shorter step, and its stages
+            fix = cheapest_step(ev, 1.0 / scn.sample_rate, solver.dt)
+            if fix is not None:
+                solver = dataclasses.replace(solver, dt=fix[0], stages=fix[1])
     adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
     return make_simulator(b.rig, b.cfg if cfg is None else cfg, scn.duration, scn.sample_rate, solver,
                           adjoint=adjoint)
