@@ -36,8 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .models.flexring import (
-    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, gravity_mask, masses, n_coords,
-    nodes, potential, strains, tyre_forces,
+    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, from_soa, gravity_mask, masses, n_coords,
+    nodes, potential, strains, to_soa, tyre_forces_soa,
 )
 from .models.flexring_params import FlexRingParams
 from .simulate import MAX_FORCE, Trace, sample_times
@@ -77,6 +77,8 @@ class FlexRig(eqx.Module):
 
 
 class FlexState(NamedTuple):
+    """The integrator's state; `q`, `qd`, `a`, `Q` in the `to_soa` layout (all node x, all node z, the rim)."""
+
     q: jnp.ndarray
     qd: jnp.ndarray
     a: jnp.ndarray
@@ -152,37 +154,40 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
 
     def run(p, road, q0, qd0, rig_data=None):
         rig_ = rig if rig_data is None else rig_data  # leaves (speed, masses, suspension) at call time
-        M = masses(p, rig_.m_rim, rig_.m_body)
-        free = free_mask(p, rig_)
+        # the state is in the `to_soa` layout (all node x, all node z, the rim): the forces' own
+        M = to_soa(p, masses(p, rig_.m_rim, rig_.m_body))
+        free = to_soa(p, free_mask(p, rig_))
+        q0s, qd0s = to_soa(p, q0), to_soa(p, qd0)
 
         def accel(q, qd, x_tip):
-            f = tyre_forces(p, road, q, qd, x_tip, h)
-            total = f.Q + external_forces(p, rig_, q, qd, q0)
+            f = tyre_forces_soa(p, road, q, qd, x_tip, h)
+            # external_forces reads only the rim and body coordinates, which to_soa leaves in place
+            total = f.Q + to_soa(p, external_forces(p, rig_, q, qd, q0s))
             return free * total / M, f
 
         x_tip0 = strains(p, road, q0).x_tip
-        a0, f0 = accel(q0, qd0, x_tip0)
+        a0, f0 = accel(q0s, qd0s, x_tip0)
 
         def step(s: FlexState, _):
             qd_h = s.qd + 0.5 * h * s.a
             q1 = s.q + h * qd_h
             a1, f = accel(q1, qd_h, s.x_tip)
             qd1 = qd_h + 0.5 * h * a1
-            # axle power: the prescribed coordinates' constraint forces are -Q there
             # the axle's work on the tyre: the prescribed coordinates move against -Q (trapezoid rule)
             work = s.work - 0.5 * h * jnp.sum((1.0 - free) * qd_h * (s.Q + f.Q))
             return FlexState(q1, qd1, a1, f.x_tip, f.Q, jnp.sum(f.f_n), work), None
 
         def sample(s: FlexState, _):
             s, _ = jax.lax.scan(step, s, None, length=k)
+            q = from_soa(p, s.q)
             out = FlexOutput(
                 Fx=s.Q[RIM_X], Fz=s.Q[RIM_Z], Fz_road=s.f_road,
                 z_rim=s.q[RIM_Z], az_rim=s.a[RIM_Z], z_body=s.q[BODY_Z], az_body=s.a[BODY_Z],
-                x_rim=s.q[RIM_X], energy=energy(p, rig_, road, s.q, s.qd, q0) - s.work,
+                x_rim=s.q[RIM_X], energy=energy(p, rig_, road, q, from_soa(p, s.qd), q0) - s.work,
             )
-            return s, (out, s.q) if return_states else (out, None)
+            return s, (out, q) if return_states else (out, None)
 
-        s0 = FlexState(q0, qd0, a0, f0.x_tip, f0.Q, jnp.sum(f0.f_n), jnp.zeros(()))
+        s0 = FlexState(q0s, qd0s, a0, f0.x_tip, f0.Q, jnp.sum(f0.f_n), jnp.zeros(()))
         out0 = FlexOutput(f0.Q[RIM_X], f0.Q[RIM_Z], jnp.sum(f0.f_n), q0[RIM_Z], a0[RIM_Z], q0[BODY_Z], a0[BODY_Z],
                           q0[RIM_X], energy(p, rig_, road, q0, qd0, q0))
         _, (outs, qs) = jax.lax.scan(sample, s0, None, length=len(ts) - 1)

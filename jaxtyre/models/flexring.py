@@ -59,9 +59,11 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..constants import G  # m/s^2 (re-exported: other modules import it from here)
 from ..road.drum import sag_curvature, sag_slope
+from ..fastmath import atan2
 from ..road.grid import interp_uniform
 from .flexring_params import MU_P_MAX, MU_P_MIN, MU_P_SLOPE, MU_V_DROP, MU_V_REF, FlexRingParams
 
@@ -293,82 +295,133 @@ def _dot(a, b):
     return jnp.sum(a * b, axis=-1)
 
 
+def to_soa(p: FlexRingParams, q):
+    r"""`q` (or $\dot q$, $Q$) with the nodes' coordinates as $(x_1 \dots x_N, z_1 \dots z_N)$, then the
+    four rim/body coordinates (same order): the layout `tyre_forces_soa` and the integrator use."""
+    n = p.n_seg
+    return jnp.concatenate([q[0: 2 * n: 2], q[1: 2 * n: 2], q[2 * n:]])
+
+
+def from_soa(p: FlexRingParams, q):
+    r"""The inverse of `to_soa`: back to the interleaved $(x_1, z_1, x_2, \dots)$ coordinates."""
+    n = p.n_seg
+    return jnp.concatenate([jnp.stack([q[:n], q[n: 2 * n]], axis=1).reshape(-1), q[2 * n:]])
+
+
 def tyre_forces(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
     r"""Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
 
-    $J^\top\sigma$ and $\dot g = J\dot q$ written out by hand (five times faster than
-    `jax.linearize` + `jax.linear_transpose` of `strains`, which `tyre_forces_autodiff` keeps
-    as the reference: the tests compare the two). `x_tip_old`: block tip positions of every
-    block, shape (N, n_b); only the window's blocks (`window`) are updated.
+    `tyre_forces_soa` on the interleaved coordinates of the module docstring (`Q` interleaved too).
+    """
+    f = tyre_forces_soa(p, road, to_soa(p, q), to_soa(p, qdot), x_tip_old, dt)
+    return f._replace(Q=from_soa(p, f.Q))
+
+
+def _window_of(a, start, w: int):
+    """`a[(start + j) mod N]` for j < `w` along the first axis (a dynamic slice of `a` with its first `w` rows appended)."""
+    return jax.lax.dynamic_slice_in_dim(jnp.concatenate([a, a[:w]], axis=0), start, w, axis=0)
+
+
+def _fold_back(v, start, n: int):
+    """The length-`n` cyclic vector that holds `v` (length w) at `(start + j) mod n` and 0 elsewhere (exact)."""
+    w = v.shape[0]
+    pad = jax.lax.dynamic_update_slice_in_dim(jnp.zeros((n + w,), v.dtype), v, start, axis=0)
+    return pad[:n] + jnp.concatenate([pad[n:], jnp.zeros((n - w,), v.dtype)])
+
+
+def _write_window(table, v, start):
+    """`table` (N, ...) with rows `(start + j) mod N` replaced by `v[j]` (exact selects)."""
+    n, w = table.shape[0], v.shape[0]
+    t2 = jax.lax.dynamic_update_slice_in_dim(jnp.concatenate([table, table[:w]], axis=0), v, start, axis=0)
+    wrapped = (jnp.arange(w) < start + w - n).reshape((w,) + (1,) * (table.ndim - 1))
+    return jnp.concatenate([jnp.where(wrapped, t2[n:], t2[:w]), t2[w:n]], axis=0)
+
+
+def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
+    r"""Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
+
+    `q`, `qdot` and the returned `Q` in the `to_soa` layout (all $x$, all $z$, then the rim);
+    `x_tip_old`: block tip positions of every block, shape (N, n_b); only the window's blocks
+    (`window`) are updated. $J^\top\sigma$ and $\dot g = J\dot q$ are written out by hand
+    (`tyre_forces_autodiff`, by automatic differentiation of `strains`, is the reference the
+    tests compare with), as one array per coordinate (x and z apart), so that XLA fuses long
+    chains of whole-vector arithmetic; the unit vectors of the sidewalls are the fixed ones of
+    the material angles $\varphi_i$ turned by $-\theta$ (two trigonometric calls a step), the
+    bending angles come from `fastmath.atan2`, and the window is one contiguous (cyclic)
+    slice. Each of these is worth measuring again before it is undone: together they make a
+    batch of 64 three times faster than the interleaved, gathered form (`docs/flexring_batch.md`).
     """
     N = p.n_seg
-    X = nodes(p, q)
-    Xd = qdot[: 2 * N].reshape(N, 2)
-    c = jnp.stack([q[RIM_X], q[RIM_Z]])
-    cd = jnp.stack([qdot[RIM_X], qdot[RIM_Z]])
-    th, thd = q[RIM_THETA], qdot[RIM_THETA]
-    # sidewalls
-    a = ref_angles(p) - th
-    er = jnp.stack([jnp.cos(a), jnp.sin(a)], axis=1)
-    et = jnp.stack([-er[:, 1], er[:, 0]], axis=1)
-    d, dd = X - c, Xd - cd
-    u = _dot(d, er) - p.r_belt
-    v = _dot(d, et)
-    ud = _dot(dd, er) - thd * v
-    vd = _dot(dd, et) + thd * (u + p.r_belt)
+    w = window_segments(p)
+    x, z, xd, zd = q[:N], q[N: 2 * N], qdot[:N], qdot[N: 2 * N]
+    xr, zr, th = q[RIM_X], q[RIM_Z], q[RIM_THETA]
+    xrd, zrd, thd = qdot[RIM_X], qdot[RIM_Z], qdot[RIM_THETA]
+    # sidewalls: e_r = (cos a, sin a), e_t = (-sin a, cos a), a = phi_i - theta
+    phi = np.arange(N) * p.dphi
+    cphi, sphi = np.cos(phi), np.sin(phi)
+    cth, sth = jnp.cos(th), jnp.sin(th)
+    cr, sr = cphi * cth + sphi * sth, sphi * cth - cphi * sth
+    dx, dz, ddx, ddz = x - xr, z - zr, xd - xrd, zd - zrd
+    u = dx * cr + dz * sr - p.r_belt
+    v = -dx * sr + dz * cr
+    ud = ddx * cr + ddz * sr - thd * v
+    vd = -ddx * sr + ddz * cr + thd * (u + p.r_belt)
     su = sidewall_radial_force(p, u) + p.c_r * ud
     sv = p.k_t * v + p.c_t * vd
-    f_side = su[:, None] * er + sv[:, None] * et  # J^T sigma on X
-    ct_X = f_side
-    ct_c = -jnp.sum(f_side, axis=0)
+    fsx, fsz = su * cr - sv * sr, su * sr + sv * cr  # J^T sigma on X
+    ct_c = -jnp.stack([jnp.sum(fsx), jnp.sum(fsz)])
     ct_th = jnp.sum(-su * v + sv * (u + p.r_belt))
-    # segments: extension and bending
-    Xn, Xdn = jnp.roll(X, -1, axis=0), jnp.roll(Xd, -1, axis=0)
-    sg, sgd = Xn - X, Xdn - Xd
-    l2 = _dot(sg, sg)
+    # segments s_i = X_{i+1} - X_i: extension and bending
+    xn, zn = jnp.roll(x, -1), jnp.roll(z, -1)
+    sx, sz = xn - x, zn - z
+    sxd, szd = jnp.roll(xd, -1) - xd, jnp.roll(zd, -1) - zd
+    l2 = sx * sx + sz * sz
     l = jnp.sqrt(l2)
-    sh = sg / l[:, None]
-    ld = _dot(sh, sgd)
-    sl = p.tension0 + p.k_ext * (l - p.seg_length) + p.c_ext * ld
-    pb = jnp.stack([-sg[:, 1], sg[:, 0]], axis=1) / l2[:, None]  # d(direction angle)/ds
-    sp = jnp.roll(sg, 1, axis=0)
-    psi = jnp.arctan2(sp[:, 0] * sg[:, 1] - sp[:, 1] * sg[:, 0], _dot(sp, sg))
-    bd = _dot(pb, sgd)
-    psid = bd - jnp.roll(bd, 1)
-    sb = p.k_bend * (psi - p.dphi) + p.c_bend * psid
-    ct_s = sl[:, None] * sh + (sb - jnp.roll(sb, -1))[:, None] * pb
+    shx, shz = sx / l, sz / l
+    sl = p.tension0 + p.k_ext * (l - p.seg_length) + p.c_ext * (shx * sxd + shz * szd)
+    pbx, pbz = -sz / l2, sx / l2  # d(direction angle)/ds
+    spx, spz = jnp.roll(sx, 1), jnp.roll(sz, 1)
+    psi = atan2(spx * sz - spz * sx, spx * sx + spz * sz)
+    bd = pbx * sxd + pbz * szd
+    sb = p.k_bend * (psi - p.dphi) + p.c_bend * (bd - jnp.roll(bd, 1))
+    sbb = sb - jnp.roll(sb, -1)
+    ctsx, ctsz = sl * shx + sbb * pbx, sl * shz + sbb * pbz
     # pressure: d(area)/dX_i = (z_{i+1} - z_{i-1}, x_{i-1} - x_{i+1}) / 2
-    Xp = jnp.roll(X, 1, axis=0)
-    ct_X = ct_X - p.q_press * 0.5 * jnp.stack([Xn[:, 1] - Xp[:, 1], Xp[:, 0] - Xn[:, 0]], axis=1)
-    # tread blocks of the window's segments
-    idx = window(p, th)
-    A, Ad = X[idx], Xd[idx]
-    S, Sd = sg[idx], sgd[idx]
-    Lw, Sh = l[idx], sh[idx]
-    nrm = _perp(S) / Lw[:, None]
-    nd = (_perp(Sd) - nrm * _dot(Sh, Sd)[:, None]) / Lw[:, None]
-    lam = ((jnp.arange(p.n_blocks) + 0.5) / p.n_blocks)[None, :, None]
-    tip = A[:, None, :] + lam * S[:, None, :] + p.h_tread * nrm[:, None, :]
-    tipd = Ad[:, None, :] + lam * Sd[:, None, :] + p.h_tread * nd[:, None, :]
-    zr, slope = _road_and_slope(road, tip[..., 0], c[0])
-    delta = zr - tip[..., 1]
+    ctx = fsx - p.q_press * 0.5 * (zn - jnp.roll(z, 1))
+    ctz = fsz - p.q_press * 0.5 * (jnp.roll(x, 1) - xn)
+    # tread blocks of the window's segments (start .. start + w - 1, cyclic)
+    centre = jnp.round((jax.lax.stop_gradient(th) - 0.5 * jnp.pi) / p.dphi).astype(jnp.int32)
+    start = jnp.mod(centre - w // 2, N).astype(jnp.int32)
+    ax, az, axd, azd, Sx, Sz, Sxd, Szd, L, Shx, Shz = (
+        _window_of(a, start, w) for a in (x, z, xd, zd, sx, sz, sxd, szd, l, shx, shz))
+    nx, nz = Sz / L, -Sx / L  # outward normal (s_z, -s_x) / l
+    shsd = Shx * Sxd + Shz * Szd
+    ndx, ndz = (Szd - nx * shsd) / L, (-Sxd - nz * shsd) / L
+    lam = ((np.arange(p.n_blocks) + 0.5) / p.n_blocks)[None, :]
+    tx = ax[:, None] + lam * Sx[:, None] + p.h_tread * nx[:, None]
+    tz = az[:, None] + lam * Sz[:, None] + p.h_tread * nz[:, None]
+    txd = axd[:, None] + lam * Sxd[:, None] + p.h_tread * ndx[:, None]
+    tzd = azd[:, None] + lam * Szd[:, None] + p.h_tread * ndz[:, None]
+    zroad, slope = _road_and_slope(road, tx, xr)
+    delta = zroad - tz
     if isinstance(road, DrumContactRoad):  # the drum turns: its surface at a fixed x moves as the rim does
-        deltad = slope * tipd[..., 0] + sag_slope(tip[..., 0] - c[0], road.curvature) * cd[0] - tipd[..., 1]
+        deltad = slope * txd + sag_slope(tx - xr, road.curvature) * xrd - tzd
     else:
-        deltad = slope * tipd[..., 0] - tipd[..., 1]
+        deltad = slope * txd - tzd
     f_n = block_normal_force(p, delta, deltad)
-    x_tip, f_t = friction(p, f_n, tip[..., 0], tipd[..., 0], x_tip_old[idx], dt)
-    ct_tip = jnp.stack([f_n * slope - f_t, -f_n], axis=-1)  # sigma_delta (z', -1) + sigma_x (1, 0)
-    sum_tip = jnp.sum(ct_tip, axis=1)
-    y = p.h_tread * sum_tip
+    x_tip, f_t = friction(p, f_n, tx, txd, _window_of(x_tip_old, start, w), dt)
+    cx, cz = f_n * slope - f_t, -f_n  # sigma_delta (z', -1) + sigma_x (1, 0)
+    sum_x, sum_z = jnp.sum(cx, axis=1), jnp.sum(cz, axis=1)
+    yx, yz = p.h_tread * sum_x, p.h_tread * sum_z
+    ny = nx * yx + nz * yz
     # (dn/ds)^T y = (R^T y - s_hat (n . y)) / l, R^T y = (-y_z, y_x)
-    dn_t = (jnp.stack([-y[:, 1], y[:, 0]], axis=1) - Sh * _dot(nrm, y)[:, None]) / Lw[:, None]
-    ct_s = ct_s.at[idx].add(jnp.sum(lam * ct_tip, axis=1) + dn_t)
-    ct_X = ct_X.at[idx].add(sum_tip)
-    # s_i = X_{i+1} - X_i
-    ct_X = ct_X + jnp.roll(ct_s, 1, axis=0) - ct_s
-    ct = jnp.concatenate([ct_X.reshape(-1), ct_c, jnp.stack([ct_th, jnp.zeros(())])])
-    return Forces(-ct, x_tip_old.at[idx].set(x_tip), f_n, f_t)
+    add_sx = jnp.sum(lam * cx, axis=1) + (-yz - Shx * ny) / L
+    add_sz = jnp.sum(lam * cz, axis=1) + (yx - Shz * ny) / L
+    ctsx, ctsz = ctsx + _fold_back(add_sx, start, N), ctsz + _fold_back(add_sz, start, N)
+    ctx, ctz = ctx + _fold_back(sum_x, start, N), ctz + _fold_back(sum_z, start, N)
+    ctx, ctz = ctx + jnp.roll(ctsx, 1) - ctsx, ctz + jnp.roll(ctsz, 1) - ctsz
+    ct = jnp.concatenate([ctx, ctz, ct_c, jnp.stack([ct_th, jnp.zeros((), ct_th.dtype)])])
+    return Forces(-ct, _write_window(x_tip_old, x_tip, start), f_n, f_t)
 
 
 def potential(p: FlexRingParams, road: ContactRoad, q):
