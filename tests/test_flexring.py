@@ -51,6 +51,39 @@ def test_hand_written_forces_equal_autodiff(cleat):
     assert float(jnp.sum(ref.f_n)) > 1000.0  # the contact is really in it
 
 
+def test_forces_at_every_window_position_relabelled(cleat):
+    """The same physical state with the nodes relabelled by k segments (node i -> i + k, the rim
+    turned by k segment angles) puts the contact window elsewhere in the arrays, across the wrap
+    of index 0 for some k: the forces are the relabelled ones, and equal the autodiff reference."""
+    _, _, b = cleat
+    p, road = b["params"], b["road"]
+    i = int(np.argmax(b["states"][:, fr.RIM_X] > 0.0))
+    q = np.asarray(b["states"][i])
+    qd = np.asarray(jax.random.normal(jax.random.PRNGKey(3), q.shape))
+    tips = np.asarray(fr.strains(p, road, jnp.asarray(q)).x_tip) + 1e-4 * np.asarray(
+        jax.random.normal(jax.random.PRNGKey(4), (p.n_seg, p.n_blocks)))
+    n = 2 * p.n_seg
+    base = fr.tyre_forces(p, road, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(tips), 5e-5)
+    scale = float(jnp.max(jnp.abs(base.Q)))
+    f = jax.jit(fr.tyre_forces)
+    starts = set()
+    for k in (0, 17, 40, 63, 80, 99):
+        def turn(v):
+            v = v.copy()
+            v[:n] = np.roll(v[:n].reshape(p.n_seg, 2), k, axis=0).reshape(-1)
+            return v
+        qk, qdk = turn(q), turn(qd)
+        qk[fr.RIM_THETA] += k * p.dphi
+        a = f(p, road, jnp.asarray(qk), jnp.asarray(qdk), jnp.asarray(np.roll(tips, k, axis=0)), 5e-5)
+        ref = fr.tyre_forces_autodiff(p, road, jnp.asarray(qk), jnp.asarray(qdk), jnp.asarray(np.roll(tips, k, axis=0)), 5e-5)
+        assert float(jnp.max(jnp.abs(a.Q - ref.Q))) < 1e-9 * scale
+        assert float(jnp.max(jnp.abs(a.Q - jnp.asarray(turn(np.asarray(base.Q)))))) < 1e-9 * scale
+        np.testing.assert_allclose(np.asarray(a.x_tip), np.roll(np.asarray(base.x_tip), k, axis=0), atol=1e-12)
+        starts.add(int(np.asarray(fr.window(p, jnp.asarray(qk[fr.RIM_THETA])))[0]))
+    w = fr.window_segments(p)
+    assert any(s0 + w > p.n_seg for s0 in starts) and any(s0 + w <= p.n_seg for s0 in starts)
+
+
 @pytest.mark.parametrize("name", ["frey_ps2", "tno_205_60r15"])
 def test_ring_frequencies_match_the_analytic_ring(name):
     modes = ring_modes(flexring_tyre(name), n_max=3)
