@@ -9,12 +9,15 @@ fixed axle, the default 9.5 x 19 mm cleat, 10 km/h, 5778 N, through the model in
 - `flexring_batch_rtf`: a batch of `batch` members (`build_batch`: speeds and loads on a grid,
   10 .. 40 km/h x 4000 .. 5778 N, each member's own static start; one common step), wall
   time / (`batch` x `duration`): per member and simulated second, best of `repeats` after the
-  compiling first call.
+  compiling first call. The batch's simulations are split over the process's JAX devices
+  (`--cpu-devices N` makes N XLA CPU devices; JAX's default CPU client has one, and runs the
+  single run's independent kernels on both cores: 0.30 against 0.49-0.51 with any
+  `jax_num_cpu_devices` set, 2026-12-18, so `make bench` measures both ways).
 
 Wall times on shared cores are noisy: the load average before and after and the CPU time
 of this process come with them. `measure()` returns a dict; as a script it prints it as JSON:
 
-    .venv/bin/python benchmarks/flexring_bench.py [--batch 64] [--duration 0.5]
+    .venv/bin/python benchmarks/flexring_bench.py [--batch 64] [--duration 0.5] [--cpu-devices 2]
 """
 
 from __future__ import annotations
@@ -110,7 +113,12 @@ def main() -> dict:
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--duration", type=float, default=0.5)
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: JAX's, one)")
     a = ap.parse_args()
+    if a.cpu_devices:
+        import jax
+
+        jax.config.update("jax_num_cpu_devices", a.cpu_devices)  # before the backend starts
     res = measure(a.batch, a.duration, a.repeats)
     print(json.dumps(res))
     return res

@@ -929,10 +929,19 @@ def main():
     # ---- flexible ring ---------------------------------------------------------------------
     flex = None
     if not a.skip_flexring:
+        # JAX's default CPU client (one device) for the single run, and one XLA CPU device per core for the
+        # batch, which splits its simulations over them (flexring_batch.split_solve); each way measures both
         flex = run_worker("flexring", [], env_extra={"OPENBLAS_NUM_THREADS": "1"})  # the static starts: flexring_bench
+        n_split = len(jax.devices("cpu"))  # as this run chose them (one per core unless --cpu-devices)
+        flex_split = run_worker("flexring", ["--cpu-devices", str(n_split)], env_extra={"OPENBLAS_NUM_THREADS": "1"})
+        flex["one_device_batch_rtf"] = flex["flexring_batch_rtf"]
+        flex["split"] = flex_split
+        flex["flexring_batch_rtf"] = min(flex["flexring_batch_rtf"], flex_split["flexring_batch_rtf"])
         print(f"flexring cleat pass, 0.5 s, 100 segments: rtf {flex['flexring_rtf']:.3f} ({flex['us_per_step']:.1f} us "
-              f"per step, compile {flex['compile_s']:.1f} s); batch of {flex['batch']}: {flex['flexring_batch_rtf']:.4f} "
-              f"per member ({flex['batch_composition']['members']}, compile {flex['batch_compile_s']:.1f} s)", flush=True)
+              f"per step, compile {flex['compile_s']:.1f} s; {flex_split['flexring_rtf']:.3f} with {n_split} CPU "
+              f"devices); batch of {flex['batch']} ({flex['batch_composition']['members']}): "
+              f"{flex['one_device_batch_rtf']:.4f} per member on one device, {flex_split['flexring_batch_rtf']:.4f} "
+              f"split over {flex_split['batch_devices']} (compile {flex_split['batch_compile_s']:.1f} s)", flush=True)
 
     # ---- scaling ---------------------------------------------------------------------------
     scaling = None
@@ -1044,7 +1053,10 @@ def main():
         ("fit_peak_rss_mb", g(fit and fit["peak_rss_mb"], "{:.0f}"), ""),
         ("flexring_rtf", g(flex and flex["flexring_rtf"], "{:.3f}"), f"100 segments; target <= {TARGETS['flexring_rtf']:g}"),
         ("flexring_batch_rtf", g(flex and flex["flexring_batch_rtf"], "{:.4f}"),
-         f"per member at batch 64; target <= {TARGETS['flexring_batch_rtf']:g}"),
+         f"per member at batch 64; target <= {TARGETS['flexring_batch_rtf']:g}" + (
+             "" if not flex else f"; one device {flex['one_device_batch_rtf']:.4f}, split over "
+                                 f"{flex['split']['batch_devices']} {flex['split']['flexring_batch_rtf']:.4f} "
+                                 f"(single run there {flex['split']['flexring_rtf']:.3f})")),
         ("float32 search: sims/s", g(f32 and f32["sims_per_s"], "{:.1f}"),
          "" if f32 is None else f"{f32['speedup_vs_float64']:.2f}x float64, {f32['ratio_vs_scipy']:.0f}x scipy; peak "
                                 f"error {f32['peak_force_rel_err']:.2e} (fit --search-precision float32)"),

@@ -65,9 +65,9 @@ Fz (t < 0.15 s) and their ripple, the model's discretisation, step and static fa
 parameters. Each folder's `index.csv` lists its files with their
 `--measured FILE@speed=..,load=..` options and run 0's command.
 
-Run: .venv/bin/python data/make_flexring_reference.py   (664 s on 2 shared cores, 2026-12-18: 7
-builds, each file's 16 runs one vmapped batch, `flexring_batch.build_batch`; 1085 s as 112 single
-runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR writes the
+Run: .venv/bin/python data/make_flexring_reference.py   (300 s on 2 cores shared with a test run,
+2026-12-18, 36-63 s per file, with the forces in the x/z layout; 664 s before it; 7 builds, each
+file's 16 runs one vmapped batch, `flexring_batch.build_batch`; 1085 s as 112 single runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR writes the
 files into DIR/flexring and DIR/flexring_holdout instead, to compare)
 """
 
@@ -91,6 +91,10 @@ import numpy as np
 import jax
 
 import jaxtyre  # noqa: F401
+from jaxtyre.fit import default_cpu_devices
+
+if default_cpu_devices():  # one XLA CPU device per core: each file's batch splits over them
+    jax.config.update("jax_num_cpu_devices", default_cpu_devices())
 from jaxtyre.model import build
 from jaxtyre.models.flexring_batch import build_batch
 from jaxtyre.scenario import Scenario, trace_columns, trace_features

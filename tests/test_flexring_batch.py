@@ -110,3 +110,38 @@ def test_bad_members_are_refused(built):
         build_batch(built, speeds_kmh=[30.0, 1e4])
     with pytest.raises(ValueError, match="2 values for a batch of 3"):
         build_batch(built, loads=[5000.0, 6000.0, 7000.0], speeds_kmh=[30.0, 31.0])
+
+
+_SPLIT = r"""
+import json
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+import numpy as np
+import jaxtyre as jt
+from jaxtyre.models.flexring_batch import build_batch
+b = jt.build(jt.Scenario(model="flexring", segments=50, duration=0.02, t_obstacle=0.02, speed_kmh=30.0))
+loads = [5778.0, 4000.0, 5778.0, 4000.0]  # members 0, 1 on the first device, their twins 2, 3 on the second
+fb = build_batch(b, loads=loads)
+tr = fb()
+Fz = np.asarray(tr.Fz)
+print(json.dumps({"devices": fb.devices, "ok": bool(np.all(np.asarray(tr.ok))),
+                  "shards": len(tr.Fx.sharding.device_set),
+                  "twins": all(bool(np.array_equal(np.asarray(getattr(tr, k))[:2], np.asarray(getattr(tr, k))[2:]))
+                               for k in ("Fx", "Fz", "Fz_road")),
+                  "start_load": [float(Fz[i, 0] / loads[i]) for i in range(4)]}))
+"""
+
+
+def test_batch_split_over_two_devices():
+    """With 2 XLA CPU devices the simulations are split over both (the starts run on one): twin
+    members on the two devices give bitwise the same traces, and each starts carrying its own load
+    (the one-device batch is checked against single runs above)."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _SPLIT], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["devices"] == 2 and r["shards"] == 2 and r["ok"] and r["twins"], r
+    assert all(abs(x - 1.0) < 1e-4 for x in r["start_load"]), r  # the static solve's load condition

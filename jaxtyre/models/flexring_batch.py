@@ -3,7 +3,8 @@ r"""Many flexible ring runs of one build at once: parameter sets, speeds, loads,
 `build_batch(b, ...)` takes a flexible ring build (`jaxtyre.build`) and the members'
 variations (any of: parameter sets, speeds in km/h, loads in N, rim angles $\theta$ in rad;
 each a sequence of length $B$ or one value for every member) and returns a `FlexBatch`:
-calling it runs all $B$ members in one compiled, vmapped solve and returns one `Trace`
+calling it runs all $B$ members in two compiled, vmapped stages (`split_solve`: the traced
+starts on one device, then the simulations split over the JAX devices) and returns one `Trace`
 whose arrays carry a leading member axis.
 
 Per member, at build time (not the hot path):
@@ -25,7 +26,9 @@ Per member, at build time (not the hot path):
 
 Leaves that are the same in every member (a shared parameter, the road) enter the vmapped
 solve once (`in_axes = None`, `stack_members`); the rest are stacked on a leading axis.
-The batch runs on one device (`vmapped` says why).
+The simulations are split over the most JAX devices that divide $B$ evenly (`devices_for`;
+on a CPU, `jax.config.update("jax_num_cpu_devices", n)` before JAX starts gives n of them,
+as the CLI's `--cpu-devices` does); the starts run on the default device (`split_solve` says why).
 """
 
 from __future__ import annotations
@@ -65,16 +68,46 @@ def stack_members(trees: Sequence[Any]):
     return treedef.unflatten(out), treedef.unflatten(axes)
 
 
-def vmapped(fun, in_axes, n: int):
-    """`jax.jit(jax.vmap(fun, in_axes))`, its `put(args)` and the number of devices it uses (1).
+def devices_for(n: int) -> list:
+    """The most JAX devices (of this process) that split `n` members evenly."""
+    devices = jax.devices()
+    k = max(d for d in range(1, len(devices) + 1) if n % d == 0)
+    return devices[:k]
 
-    One device: splitting the members over several XLA CPU devices (GSPMD sharding, or
-    `shard_map` with no communication at all) hung in the first call on this project's
-    2-core machine (every thread waiting on a futex, 2026-12-18, jax 0.10.2); the batch
-    stays on the default device until that is understood.
+
+def split_solve(sim, ts, road, axes, n: int):
+    """`(starts, run, devices)`: the batch's two compiled stages.
+
+    `starts(params, rig, start) -> (q0, qd0, converged)`: every member's traced steady-rolling
+    start (`flexring_model.steady_start`), vmapped on the default device. `run(params, rig,
+    q0, qd0) -> Trace`: the simulations, vmapped and split over `devices_for(n)` (a `Mesh`
+    along the members; the leaves shared by every member replicated). Two stages because the
+    traced start (a `while_loop` around LAPACK's LU) hung in its first call when split over
+    2 XLA CPU devices (every thread waiting on a futex, 2026-12-18, jax 0.10.2), while the
+    simulation alone splits, and runs 1.8x faster on 2 devices than on one
+    (`docs/flexring_batch.md`).
     """
-    del n
-    return jax.jit(jax.vmap(fun, in_axes=in_axes)), lambda args: args, 1
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    from ..flexring_sim import to_trace
+    from .flexring_model import steady_start
+
+    p_ax, r_ax, s_ax = axes
+    starts = jax.jit(jax.vmap(lambda p, r, s: steady_start(p, road, r, s.q0), in_axes=axes))
+
+    def one(p, r, q0, qd0):
+        outs, _ = sim(p, road, q0, qd0, r)
+        return to_trace(outs, ts, q0)
+
+    devs = devices_for(n)
+    f = jax.vmap(one, in_axes=(p_ax, r_ax, 0, 0))
+    if len(devs) == 1:
+        return starts, jax.jit(f), devs
+    mesh = Mesh(np.array(devs), ("member",))
+    split, same = NamedSharding(mesh, PartitionSpec("member")), NamedSharding(mesh, PartitionSpec())
+    shard = lambda ax: jax.tree_util.tree_map(lambda a: split if a == 0 else same, ax)  # noqa: E731
+    run = jax.jit(f, in_shardings=(shard(p_ax), shard(r_ax), split, split), out_shardings=split)
+    return starts, run, devs
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -88,7 +121,8 @@ class FlexBatch:
     | `axes` | `(params, rig, start)` axes: 0 on stacked leaves, None on shared ones |
     | `members` | per member: `speed_kmh`, `load_N`, `theta_rad`, `deflection_m`, `dt_limit_s`, `dt_own_s` (its own stable step) |
     | `dt`, `steps` | s, the common step; steps per run |
-    | `devices` | how many JAX devices the batch is split over |
+    | `devices` | how many JAX devices the simulations are split over |
+    | `starts`, `run` | the two compiled stages (`split_solve`) |
     """
 
     built: Any
@@ -100,14 +134,16 @@ class FlexBatch:
     dt: float
     steps: int
     devices: int
-    solve: Any  # jitted vmapped (params, rig, start) -> Trace
-    put: Any
+    starts: Any  # jitted vmapped (params, rig, start) -> (q0, qd0, converged), one device
+    run: Any  # jitted vmapped (params, rig, q0, qd0) -> Trace, split over `devices`
 
     def __len__(self) -> int:
         return len(self.members)
 
     def __call__(self) -> Trace:
-        return self.solve(*self.put((self.params, self.rig, self.start)))
+        q0, qd0, converged = self.starts(self.params, self.rig, self.start)
+        tr = self.run(self.params, self.rig, q0, qd0)
+        return tr._replace(ok=tr.ok & converged)
 
     def member(self, tr: Trace, i: int) -> Trace:
         """Member `i`'s trace (NumPy arrays) of a batch trace `tr`."""
@@ -142,7 +178,7 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     See the module docstring.
     """
     from ..flexring_sim import make_flex_simulator, rolling_start, stable_step
-    from .flexring_model import FlexStart, make_solve
+    from .flexring_model import FlexStart
     from .flexring_static import longest_step, static_solve
 
     if b.model.name != "flexring":
@@ -190,13 +226,12 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
                          f"limit is {limits[i]:.3g} s)")
     sim = b.solver.run if dt == b.dt else make_flex_simulator(b.params, b.rig, scn.duration, scn.sample_rate, dt,
                                                               return_states=True)
-    solve = make_solve(sim, b.solver.ts)
     road = b.road
     start = FlexStart(q0, qd0)
     axes = (p_ax, r_ax, FlexStart(0, 0))
-    f, put, n_dev = vmapped(lambda p, r, s: solve(p, r, road, s)[0], axes, n)
+    starts, run, devs = split_solve(sim, b.solver.ts, road, axes, n)
     members = tuple({"speed_kmh": v, "load_N": f_, "theta_rad": th, "deflection_m": inf["deflection_m"],
                      "dt_limit_s": float(lim), "dt_own_s": o}
                     for v, f_, th, inf, lim, o in zip(speeds, lds, ths, info, limits, own))
     steps = sim.steps_per_sample * (len(b.solver.ts) - 1)
-    return FlexBatch(b, p_st, r_st, start, axes, members, float(sim.dt), steps, n_dev, f, put)
+    return FlexBatch(b, p_st, r_st, start, axes, members, float(sim.dt), steps, len(devs), starts, run)
