@@ -10,9 +10,8 @@ fixed axle, the default 9.5 x 19 mm cleat, 10 km/h, 5778 N, through the model in
   10 .. 40 km/h x 4000 .. 5778 N, each member's own static start; one common step), wall
   time / (`batch` x `duration`): per member and simulated second, best of `repeats` after the
   compiling first call. The batch's simulations are split over the process's JAX devices
-  (`--cpu-devices N` makes N XLA CPU devices; JAX's default CPU client has one, and runs the
-  single run's independent kernels on both cores: 0.30 against 0.49-0.51 with any
-  `jax_num_cpu_devices` set, 2026-12-18, so `make bench` measures both ways).
+  (`--cpu-devices N` makes N XLA CPU devices; JAX's default CPU client has one; `make bench`
+  measures both ways).
 
 Wall times on shared cores are noisy: the load average before and after and the CPU time
 of this process come with them. `measure()` returns a dict; as a script it prints it as JSON:

@@ -929,8 +929,8 @@ def main():
     # ---- flexible ring ---------------------------------------------------------------------
     flex = None
     if not a.skip_flexring:
-        # JAX's default CPU client (one device) for the single run, and one XLA CPU device per core for the
-        # batch, which splits its simulations over them (flexring_batch.split_solve); each way measures both
+        # JAX's default CPU client (one device), and one XLA CPU device per core, over which the batch splits
+        # its simulations (flexring_batch.split_solve); each worker measures the single run and the batch
         flex = run_worker("flexring", [], env_extra={"OPENBLAS_NUM_THREADS": "1"})  # the static starts: flexring_bench
         n_split = len(jax.devices("cpu"))  # as this run chose them (one per core unless --cpu-devices)
         flex_split = run_worker("flexring", ["--cpu-devices", str(n_split)], env_extra={"OPENBLAS_NUM_THREADS": "1"})
