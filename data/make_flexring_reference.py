@@ -65,9 +65,11 @@ Fz (t < 0.15 s) and their ripple, the model's discretisation, step and static fa
 parameters. Each folder's `index.csv` lists its files with their
 `--measured FILE@speed=..,load=..` options and run 0's command.
 
-Run: .venv/bin/python data/make_flexring_reference.py   (300 s on 2 cores shared with a test run,
-2026-12-18, 36-63 s per file, with the forces in the x/z layout; 664 s before it; 7 builds, each
-file's 16 runs one vmapped batch, `flexring_batch.build_batch`; 1085 s as 112 single runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR writes the
+Run: .venv/bin/python data/make_flexring_reference.py   (169 s on the 2 quiet cores, 2026-12-18,
+23-27 s per file, most of it each file's build and compilation: 7 builds, each file's 16 runs
+one vmapped batch, `flexring_batch.build_batch`, its simulations split over one XLA CPU device
+per core; 300 s on one device with the cores shared, 664 s before the forces' x/z layout, 1085 s
+as 112 single runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR writes the
 files into DIR/flexring and DIR/flexring_holdout instead, to compare)
 """
 
