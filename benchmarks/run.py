@@ -933,10 +933,12 @@ def main():
         # its simulations (flexring_batch.split_solve); each worker measures the single run and the batch
         flex = run_worker("flexring", [], env_extra={"OPENBLAS_NUM_THREADS": "1"})  # the static starts: flexring_bench
         n_split = len(jax.devices("cpu"))  # as this run chose them (one per core unless --cpu-devices)
-        flex_split = run_worker("flexring", ["--cpu-devices", str(n_split)], env_extra={"OPENBLAS_NUM_THREADS": "1"})
+        flex_split = flex if n_split == 1 else run_worker("flexring", ["--cpu-devices", str(n_split)],
+                                                          env_extra={"OPENBLAS_NUM_THREADS": "1"})
         flex["one_device_batch_rtf"] = flex["flexring_batch_rtf"]
-        flex["split"] = flex_split
-        flex["flexring_batch_rtf"] = min(flex["flexring_batch_rtf"], flex_split["flexring_batch_rtf"])
+        flex["split"] = dict(flex_split) if n_split > 1 else None
+        # the headline is the production path: the batch split over this run's devices, as `fit` uses them
+        flex["flexring_batch_rtf"] = flex_split["flexring_batch_rtf"]
         print(f"flexring cleat pass, 0.5 s, 100 segments: rtf {flex['flexring_rtf']:.3f} ({flex['us_per_step']:.1f} us "
               f"per step, compile {flex['compile_s']:.1f} s; {flex_split['flexring_rtf']:.3f} with {n_split} CPU "
               f"devices); batch of {flex['batch']} ({flex['batch_composition']['members']}): "
@@ -1054,9 +1056,9 @@ def main():
         ("flexring_rtf", g(flex and flex["flexring_rtf"], "{:.3f}"), f"100 segments; target <= {TARGETS['flexring_rtf']:g}"),
         ("flexring_batch_rtf", g(flex and flex["flexring_batch_rtf"], "{:.4f}"),
          f"per member at batch 64; target <= {TARGETS['flexring_batch_rtf']:g}" + (
-             "" if not flex else f"; one device {flex['one_device_batch_rtf']:.4f}, split over "
-                                 f"{flex['split']['batch_devices']} {flex['split']['flexring_batch_rtf']:.4f} "
-                                 f"(single run there {flex['split']['flexring_rtf']:.3f})")),
+             "" if not flex or not flex.get("split") else
+             f"; split over {flex['split']['batch_devices']} devices; one device {flex['one_device_batch_rtf']:.4f} "
+             f"(single run with {flex['split']['batch_devices']} devices {flex['split']['flexring_rtf']:.3f})")),
         ("float32 search: sims/s", g(f32 and f32["sims_per_s"], "{:.1f}"),
          "" if f32 is None else f"{f32['speedup_vs_float64']:.2f}x float64, {f32['ratio_vs_scipy']:.0f}x scipy; peak "
                                 f"error {f32['peak_force_rel_err']:.2e} (fit --search-precision float32)"),

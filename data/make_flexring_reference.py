@@ -94,12 +94,13 @@ import jax
 
 import jaxtyre  # noqa: F401
 from jaxtyre.fit import default_cpu_devices
-
-if default_cpu_devices():  # one XLA CPU device per core: each file's batch splits over them
-    jax.config.update("jax_num_cpu_devices", default_cpu_devices())
 from jaxtyre.model import build
 from jaxtyre.models.flexring_batch import build_batch
 from jaxtyre.scenario import Scenario, trace_columns, trace_features
+
+N_CPU = default_cpu_devices()  # one XLA CPU device per core (before JAX starts): each file's batch splits over them
+if N_CPU:
+    jax.config.update("jax_num_cpu_devices", N_CPU)
 
 SPEEDS_KMH = (10.0, 20.0, 40.0)
 LOADS_N = (4000.0, 5778.0)

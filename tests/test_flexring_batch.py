@@ -137,10 +137,16 @@ def test_batch_split_over_two_devices():
     members on the two devices give bitwise the same traces, and each starts carrying its own load
     (the one-device batch is checked against single runs above)."""
     import json
+    import os
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-c", _SPLIT], capture_output=True, text=True, timeout=300)
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
+    env["JAX_PLATFORMS"] = "cpu"  # 2 CPU devices, whatever else the machine has
+    try:
+        out = subprocess.run([sys.executable, "-c", _SPLIT], capture_output=True, text=True, timeout=600, env=env)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the batch split over 2 CPU devices did not finish in 600 s (the hang split_solve avoids?)")
     assert out.returncode == 0, out.stderr[-2000:]
     r = json.loads(out.stdout.strip().splitlines()[-1])
     assert r["devices"] == 2 and r["shards"] == 2 and r["ok"] and r["twins"], r

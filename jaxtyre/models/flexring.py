@@ -8,6 +8,9 @@ $C = (x_r, z_r)$, the rim rotation $\theta$ (rad, + when rolling forward) and th
 mass height $z_s$ (quarter car only). Node $i$ is attached to the rim at the material angle
 $\alpha_i = \varphi_i - \theta$, $\varphi_i = i\,\Delta\varphi$ counterclockwise from $+x$
 in the $x$-$z$ plane, unit vectors $e_r = (\cos\alpha, \sin\alpha)$, $e_t = (-\sin\alpha, \cos\alpha)$.
+The interface (`tyre_forces`, `strains`, the static solve) takes $q$ with the nodes
+interleaved, $(x_1, z_1, x_2, \dots)$; the integrator and `tyre_forces_soa` take it as
+$(x_1 \dots x_N, z_1 \dots z_N, x_r, z_r, \theta, z_s)$ (`to_soa`, `from_soa`).
 
 ## Strains $g(q)$ and forces
 
@@ -122,15 +125,21 @@ def _cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def window(p: FlexRingParams, theta):
-    r"""Indices of the `window_segments(p)` segments centred on the bottom of the belt.
+def window_start(p: FlexRingParams, theta):
+    r"""First segment (int32, 0 .. N-1) of the `window_segments(p)` segments centred on the bottom of the belt.
 
-    Only these segments' blocks are checked for contact: the bottom node sits at the
-    material angle $\varphi = \theta - \pi/2$; the window spans $\pm 60$ degrees about it.
+    The bottom node sits at the material angle $\varphi = \theta - \pi/2$; the window spans
+    $\pm 60$ degrees about it (cyclic: it may wrap past segment N-1 to 0).
     """
     w = window_segments(p)
     centre = jnp.round((jax.lax.stop_gradient(theta) - 0.5 * jnp.pi) / p.dphi).astype(jnp.int32)
-    return jnp.mod(centre - w // 2 + jnp.arange(w), p.n_seg)
+    return jnp.mod(centre - w // 2, p.n_seg).astype(jnp.int32)
+
+
+def window(p: FlexRingParams, theta):
+    """Indices of the `window_segments(p)` segments from `window_start`: only these segments'
+    blocks are checked for contact."""
+    return jnp.mod(window_start(p, theta) + jnp.arange(window_segments(p)), p.n_seg)
 
 
 def window_segments(p: FlexRingParams) -> int:
@@ -286,15 +295,6 @@ def _road_and_slope(road: ContactRoad, x, x_rim=0.0):
             jnp.where(inside, (z1 - z0) / road.dx, 0.0) - sag_slope(d, road.curvature))
 
 
-def _perp(a):
-    """$R a = (a_z, -a_x)$: `a` turned by -90 degrees (the outward normal of a CCW segment)."""
-    return jnp.stack([a[..., 1], -a[..., 0]], axis=-1)
-
-
-def _dot(a, b):
-    return jnp.sum(a * b, axis=-1)
-
-
 def to_soa(p: FlexRingParams, q):
     r"""`q` (or $\dot q$, $Q$) with the nodes' coordinates as $(x_1 \dots x_N, z_1 \dots z_N)$, then the
     four rim/body coordinates (same order): the layout `tyre_forces_soa` and the integrator use."""
@@ -332,7 +332,8 @@ def _fold_back(v, start, n: int):
 def _write_window(table, v, start):
     """`table` (N, ...) with rows `(start + j) mod N` replaced by `v[j]` (exact selects)."""
     n, w = table.shape[0], v.shape[0]
-    t2 = jax.lax.dynamic_update_slice_in_dim(jnp.concatenate([table, table[:w]], axis=0), v, start, axis=0)
+    t2 = jax.lax.dynamic_update_slice_in_dim(jnp.concatenate([table, table[:w]], axis=0), v.astype(table.dtype),
+                                             start, axis=0)
     wrapped = (jnp.arange(w) < start + w - n).reshape((w,) + (1,) * (table.ndim - 1))
     return jnp.concatenate([jnp.where(wrapped, t2[n:], t2[:w]), t2[w:n]], axis=0)
 
@@ -358,7 +359,7 @@ def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt
     xrd, zrd, thd = qdot[RIM_X], qdot[RIM_Z], qdot[RIM_THETA]
     # sidewalls: e_r = (cos a, sin a), e_t = (-sin a, cos a), a = phi_i - theta
     phi = np.arange(N) * p.dphi
-    cphi, sphi = np.cos(phi), np.sin(phi)
+    cphi, sphi = jnp.asarray(np.cos(phi), q.dtype), jnp.asarray(np.sin(phi), q.dtype)
     cth, sth = jnp.cos(th), jnp.sin(th)
     cr, sr = cphi * cth + sphi * sth, sphi * cth - cphi * sth
     dx, dz, ddx, ddz = x - xr, z - zr, xd - xrd, zd - zrd
@@ -390,14 +391,13 @@ def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt
     ctx = fsx - p.q_press * 0.5 * (zn - jnp.roll(z, 1))
     ctz = fsz - p.q_press * 0.5 * (jnp.roll(x, 1) - xn)
     # tread blocks of the window's segments (start .. start + w - 1, cyclic)
-    centre = jnp.round((jax.lax.stop_gradient(th) - 0.5 * jnp.pi) / p.dphi).astype(jnp.int32)
-    start = jnp.mod(centre - w // 2, N).astype(jnp.int32)
+    start = window_start(p, th)
     ax, az, axd, azd, Sx, Sz, Sxd, Szd, L, Shx, Shz = (
         _window_of(a, start, w) for a in (x, z, xd, zd, sx, sz, sxd, szd, l, shx, shz))
     nx, nz = Sz / L, -Sx / L  # outward normal (s_z, -s_x) / l
     shsd = Shx * Sxd + Shz * Szd
     ndx, ndz = (Szd - nx * shsd) / L, (-Sxd - nz * shsd) / L
-    lam = ((np.arange(p.n_blocks) + 0.5) / p.n_blocks)[None, :]
+    lam = jnp.asarray((np.arange(p.n_blocks) + 0.5) / p.n_blocks, q.dtype)[None, :]
     tx = ax[:, None] + lam * Sx[:, None] + p.h_tread * nx[:, None]
     tz = az[:, None] + lam * Sz[:, None] + p.h_tread * nz[:, None]
     txd = axd[:, None] + lam * Sxd[:, None] + p.h_tread * ndx[:, None]

@@ -105,7 +105,8 @@ def split_solve(sim, ts, road, axes, n: int):
         return starts, jax.jit(f), devs
     mesh = Mesh(np.array(devs), ("member",))
     split, same = NamedSharding(mesh, PartitionSpec("member")), NamedSharding(mesh, PartitionSpec())
-    shard = lambda ax: jax.tree_util.tree_map(lambda a: split if a == 0 else same, ax)  # noqa: E731
+    # None (a leaf shared by every member) is a leaf here, not an empty subtree: it is replicated
+    shard = lambda ax: jax.tree_util.tree_map(lambda a: split if a == 0 else same, ax, is_leaf=lambda a: a is None)  # noqa: E731
     run = jax.jit(f, in_shardings=(shard(p_ax), shard(r_ax), split, split), out_shardings=split)
     return starts, run, devs
 
