@@ -89,18 +89,13 @@ def split_solve(sim, ts, road, axes, n: int):
     """
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-    from ..flexring_sim import to_trace
-    from .flexring_model import steady_start
+    from .flexring_model import make_run, steady_start
 
-    p_ax, r_ax, s_ax = axes
+    p_ax, r_ax, _ = axes
     starts = jax.jit(jax.vmap(lambda p, r, s: steady_start(p, road, r, s.q0), in_axes=axes))
-
-    def one(p, r, q0, qd0):
-        outs, _ = sim(p, road, q0, qd0, r)
-        return to_trace(outs, ts, q0)
-
+    one = make_run(sim, ts)
     devs = devices_for(n)
-    f = jax.vmap(one, in_axes=(p_ax, r_ax, 0, 0))
+    f = jax.vmap(lambda p, r, q0, qd0: one(p, r, road, q0, qd0)[0], in_axes=(p_ax, r_ax, 0, 0))
     if len(devs) == 1:
         return starts, jax.jit(f), devs
     mesh = Mesh(np.array(devs), ("member",))

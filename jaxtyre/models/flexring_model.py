@@ -114,16 +114,28 @@ def steady_start(p, road, rig, guess):
     return q0, rolling_start(p, q0, rig.speed, rig.speed / p.r_belt), converged
 
 
+def make_run(sim, ts):
+    """`run(params, rig, road, q0, qd0) -> (Trace, q at each sample)`: `sim` (`make_flex_simulator`'s
+    run) from the start `(q0, qd0)` on the output samples `ts` (s); the second stage of `make_solve`
+    (and of `flexring_batch.split_solve`)."""
+    from ..flexring_sim import to_trace
+
+    def run(params, rig_, road, q0, qd0):
+        outs, qs = sim(params, road, q0, qd0, rig_)
+        return to_trace(outs, ts, q0), qs
+
+    return run
+
+
 def make_solve(sim, ts):
     """`solve(params, rig, road, start) -> (Trace, q at each sample)`: the traced steady-rolling
-    start (`steady_start`, from `start.q0`) and `sim` (`make_flex_simulator`'s run) on the
-    output samples `ts` (s). Pure: jit it, vmap it (`flexring_batch`), differentiate it."""
-    from ..flexring_sim import to_trace
+    start (`steady_start`, from `start.q0`) and `make_run(sim, ts)` from it. Pure: jit it, vmap
+    it, differentiate it."""
+    run = make_run(sim, ts)
 
     def solve(params, rig_, road, start: FlexStart):
         q0, qd0, converged = steady_start(params, road, rig_, start.q0)
-        outs, qs = sim(params, road, q0, qd0, rig_)
-        tr = to_trace(outs, ts, q0)
+        tr, qs = run(params, rig_, road, q0, qd0)
         return tr._replace(ok=tr.ok & converged), qs
 
     return solve
