@@ -96,6 +96,7 @@ import jaxtyre  # noqa: F401
 from jaxtyre.fit import default_cpu_devices
 from jaxtyre.model import build
 from jaxtyre.models.flexring_batch import build_batch
+from jaxtyre.models.flexring_static import contact_length
 from jaxtyre.scenario import Scenario, trace_columns, trace_features
 
 N_CPU = default_cpu_devices()  # one XLA CPU device per core (before JAX starts): each file's batch splits over them
@@ -152,45 +153,79 @@ def ripple(t, y, f):
     return float(math.hypot(c[2], c[3]))
 
 
-def phase_runs(speed: float, load: float):
-    """The `N_PHASE` full runs (trace columns, 0 .. `DURATION_S` + `LEAD_IN_S`), run 0's summary, the starts' info.
+def scenario(speed: float, load: float) -> Scenario:
+    """The `command(speed, load)` scenario."""
+    return Scenario(model="flexring", tyre="frey_ps2", rig="fixed-axle", road="cleat", speed_kmh=speed,
+                    load=load, duration=DURATION_S + LEAD_IN_S, t_obstacle=T_OBSTACLE_S + LEAD_IN_S,
+                    sample_rate=SAMPLE_RATE, segments=SEGMENTS, blocks=BLOCKS)
 
-    One build (`jaxtyre.build`, the `jaxtyre simulate` command's) and one batch of its
-    `N_PHASE` runs (`flexring_batch.build_batch`, vmapped, the build's step): run k starts
-    from the steady-rolling static shape solved with the rim at theta = k / N_PHASE of a
-    segment angle, so the belt's segments stand k/N_PHASE of a segment further on at every
-    moment, as if the cleat came that much of a segment passing later, while the cleat is
-    met at the same time and place. Run 0 is the command's run (the batch's member 0 equals
-    the single run to rounding, `tests/test_flexring_batch.py`).
+
+def phase_runs(tests):
+    """Per test (speed km/h, load N) of `tests`: its `N_PHASE` full runs (trace columns, 0 ..
+    `DURATION_S` + `LEAD_IN_S`), run 0's summary and the starts' info.
+
+    One build (`jaxtyre.build` of the slowest test's command: its road, on the same grid as
+    every command's, serves up to 4x its speed) and one batch of all the tests' runs
+    (`flexring_batch.build_batch`, vmapped, the build's step; each member at its test's speed
+    and load): run k of a test starts from the steady-rolling static shape solved with the rim
+    at theta = k / N_PHASE of a segment angle, so the belt's segments stand k/N_PHASE of a segment
+    further on at every moment, as if the cleat came that much of a segment passing later, while
+    the cleat is met at the same time and place. Run 0 of a test is its command's run to rounding
+    (`compare_run0`).
     """
-    scn = Scenario(model="flexring", tyre="frey_ps2", rig="fixed-axle", road="cleat", speed_kmh=speed,
-                   load=load, duration=DURATION_S + LEAD_IN_S, t_obstacle=T_OBSTACLE_S + LEAD_IN_S,
-                   sample_rate=SAMPLE_RATE, segments=SEGMENTS, blocks=BLOCKS)
-    b = build(scn)  # the same build as `jaxtyre simulate`
+    slow = min(tests)
+    t0 = time.perf_counter()
+    b = build(scenario(*slow))
+    t1 = time.perf_counter()
     p = b.params
-    fb = build_batch(b, thetas=[k / N_PHASE * p.dphi for k in range(N_PHASE)])
+    lo, hi = b.speed_range_kmh
+    if max(s for s, _ in tests) > hi:
+        raise RuntimeError(f"the {slow[0]:g} km/h build's road serves up to {hi:g} km/h only")
+    members = [(s, l, k) for s, l in tests for k in range(N_PHASE)]
+    fb = build_batch(b, speeds_kmh=[m[0] for m in members], loads=[m[1] for m in members],
+                     thetas=[m[2] / N_PHASE * p.dphi for m in members])
     if fb.dt != b.dt:
         raise RuntimeError(f"the phase runs' common step {fb.dt} s is not the build's {b.dt} s")
-    tr = jax.block_until_ready(fb())
-    runs = []
-    for k in range(N_PHASE):
-        m = fb.member(tr, k)
-        if not bool(m.ok):
-            raise RuntimeError(f"flexring run at {speed} km/h, {load} N, phase {k}/{N_PHASE} failed")
-        cols = trace_columns(m, scn.rig)
-        for c in ("t_s", "x_m"):
-            if runs and not np.array_equal(cols[c], runs[0][c]):
-                raise RuntimeError(f"phase {k}: {c} differs from run 0")
-        runs.append(cols)
-    summary = {"ok": True, "features": trace_features(runs[0]), **b.model.summary(b)}
-    starts = [{"theta_rad": m["theta_rad"], "deflection_m": m["deflection_m"],
-               "z_axle_m": float(np.asarray(fb.start.q0)[k, -3])} for k, m in enumerate(fb.members)]
-    return runs, summary, starts
+    t2 = time.perf_counter()
+    run = fb.run.lower(fb.params, fb.rig, fb.start.q0, fb.start.qd0).compile()
+    t3 = time.perf_counter()
+    tr = jax.block_until_ready(run(fb.params, fb.rig, fb.start.q0, fb.start.qd0))
+    tr = tr._replace(ok=tr.ok & fb.converged)
+    t4 = time.perf_counter()
+    print(f"build {t1 - t0:.1f} s, {len(fb)} starts {t2 - t1:.1f} s, compile {t3 - t2:.1f} s, "
+          f"{len(fb)} runs {t4 - t3:.1f} s on {fb.devices} device(s)", file=sys.stderr)
+    out = {}
+    q0 = np.asarray(fb.start.q0)
+    for j, (speed, load) in enumerate(tests):
+        runs, starts = [], []
+        for k in range(N_PHASE):
+            i = j * N_PHASE + k
+            m = fb.member(tr, i)
+            if not bool(m.ok):
+                raise RuntimeError(f"flexring run at {speed} km/h, {load} N, phase {k}/{N_PHASE} failed")
+            cols = trace_columns(m, "fixed-axle")
+            for c in ("t_s", "x_m"):
+                if runs and not np.array_equal(cols[c], runs[0][c]):
+                    raise RuntimeError(f"phase {k}: {c} differs from run 0")
+            runs.append(cols)
+            info = fb.members[i]
+            starts.append({"theta_rad": info["theta_rad"], "deflection_m": info["deflection_m"],
+                           "z_axle_m": float(q0[i, -3])})
+        summary = {"ok": True, "features": trace_features(runs[0]), **b.model.summary(b),
+                   "static": {"deflection_m": starts[0]["deflection_m"],
+                              "contact_length_m": contact_length(p, b.road, fb.start.q0[j * N_PHASE])}}
+        out[(speed, load)] = (runs, summary, starts)
+    return out
 
 
-def make_one(speed: float, load: float, out_dir: str) -> dict:
-    t_start = time.perf_counter()
-    runs, summary, starts = phase_runs(speed, load)
+def compare_run0(speed: float, load: float, runs) -> dict:
+    """Run 0 of a test against its command's own run (`jaxtyre.build(...)()`, its own build and
+    road): the largest differences (N) in Fx, Fz, Fz_road."""
+    cols = trace_columns(build(scenario(speed, load))(), "fixed-axle")
+    return {c: float(np.max(np.abs(cols[c] - runs[0][c]))) for c in AVERAGED}
+
+
+def make_one(speed: float, load: float, out_dir: str, runs, summary, starts) -> dict:
     i0 = int(round(LEAD_IN_S * SAMPLE_RATE))
     t = np.linspace(0.0, DURATION_S, int(round(DURATION_S * SAMPLE_RATE)) + 1)  # the recorded times, exact
     full = runs[0]
@@ -250,15 +285,14 @@ def make_one(speed: float, load: float, out_dir: str) -> dict:
         fh.write(buf.getvalue())
     os.replace(tmp, path)
     print(f"{file_name(speed, load)}: mean Fz max {f['Fz_max_N']:.1f} N, Fx {f['Fx_min_N']:.1f} .. {f['Fx_max_N']:.1f} N; "
-          f"phase spread {spread_text}; mean vs run 0: {mean_text}; lead-in {lead_text}; "
-          f"{time.perf_counter() - t_start:.0f} s", file=sys.stderr)
+          f"phase spread {spread_text}; mean vs run 0: {mean_text}; lead-in {lead_text}", file=sys.stderr)
     return {"file": file_name(speed, load), "speed_kmh": speed, "load_N": load, "command": command(speed, load),
             "features": f, "stats": stats, "lead_fz_means": mean_lead, "deflections": defl}
 
 
-def write_set(out_dir: str, tests) -> None:
+def write_set(out_dir: str, tests, made) -> None:
     os.makedirs(out_dir, exist_ok=True)
-    rows = [make_one(s, l, out_dir) for s, l in tests]
+    rows = [make_one(s, l, out_dir, *made[(s, l)]) for s, l in tests]
     STATS.extend(rows)
     rel = os.path.join("data", os.path.basename(out_dir))  # as stored in the repository
     with open(os.path.join(out_dir, "index.csv"), "w", newline="") as fh:
@@ -274,12 +308,20 @@ STATS: list = []  # what make_one measured, per file (printed; `STATS_JSON` writ
 
 def main() -> None:
     t0 = time.perf_counter()
-    write_set(OUT, [(s, l) for l in LOADS_N for s in SPEEDS_KMH])
-    write_set(OUT_HOLDOUT, HOLDOUT)
+    fitted = [(s, l) for l in LOADS_N for s in SPEEDS_KMH]
+    made = phase_runs(fitted + list(HOLDOUT))
+    write_set(OUT, fitted, made)
+    write_set(OUT_HOLDOUT, HOLDOUT, made)
+    print(f"wall {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    if os.environ.get("COMPARE_RUN0"):  # run 0 of each test against its command's own run
+        for s, l in fitted + list(HOLDOUT):
+            d = compare_run0(s, l, made[(s, l)][0])
+            STATS.append({"run0_vs_command": {"speed_kmh": s, "load_N": l, **d}})
+            print(f"{file_name(s, l)}: run 0 - command's run, max |diff| " + ", ".join(f"{c} {v:.3g} N" for c, v in d.items()),
+                  file=sys.stderr)
     if os.environ.get("STATS_JSON"):
         with open(os.environ["STATS_JSON"], "w") as fh:
             json.dump(STATS, fh, indent=1)
-    print(f"wall {time.perf_counter() - t0:.0f} s", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -17,9 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .constants import G
-from .flexring_sim import RigSpec, make_flex_simulator, rolling_start, stable_step, to_trace
+from .flexring_sim import RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
 from .models.flexring import ContactRoad, DrumContactRoad
-from .models.flexring_static import contact_length, longest_step, static_solve
+from .models.flexring_static import contact_length, longest_step, static_solve, stiffness_from
 from .models.flexring_tyres import flexring_tyre
 from .scenario import (MAX_STEPS, Scenario, _positive, build_road, check_common, check_samples, load_tyre,
                        trace_columns, trace_features)
@@ -70,8 +70,8 @@ def build_flex(scn: Scenario):
     else:
         rig = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
         static_load = scn.load
-    q0, info = static_solve(p, road, static_load, x_r=x_start, spin=spin, z_road=z_start)
-    limit, omega = longest_step(p, road, q0)
+    q0, info, J = static_solve(p, road, static_load, x_r=x_start, spin=spin, z_road=z_start, with_jacobian=True)
+    limit, omega = longest_step(p, road, q0, stiffness_from(p, J, spin))
     auto = stable_step(limit, scn.sample_rate)
     if scn.dt is None:
         dt = auto
@@ -84,7 +84,7 @@ def build_flex(scn: Scenario):
     if scn.duration / dt > MAX_STEPS:
         raise ValueError(f"dt = {dt:g} s over duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
                          f"at most {MAX_STEPS} are allowed")
-    qd0 = rolling_start(p, q0, V, spin)
+    qd0 = rolling_start_jit(p, q0, jnp.float64(V), jnp.float64(spin))
     sim = make_flex_simulator(p, rig, scn.duration, scn.sample_rate, dt, return_states=True)
     return {"scenario": scn, "params": p, "tyre_params": tp, "rig": rig, "profile": profile, "road": road,
             "q0": q0, "qd0": qd0, "static": info, "omega_max": omega, "dt_limit": limit, "sim": sim, "run": jax.jit(sim),

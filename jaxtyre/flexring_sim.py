@@ -117,6 +117,9 @@ def rolling_start(p: FlexRingParams, q_static, speed: float, spin: float):
     return qd.at[RIM_X].set(speed).at[RIM_THETA].set(spin)
 
 
+rolling_start_jit = jax.jit(rolling_start)  # at build time: one compilation instead of an op-by-op run
+
+
 class FlexOutput(NamedTuple):
     Fx: jnp.ndarray  # N, tyre on rim, + forward
     Fz: jnp.ndarray  # N, tyre on rim, + up

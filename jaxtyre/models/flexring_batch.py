@@ -3,9 +3,8 @@ r"""Many flexible ring runs of one build at once: parameter sets, speeds, loads,
 `build_batch(b, ...)` takes a flexible ring build (`jaxtyre.build`) and the members'
 variations (any of: parameter sets, speeds in km/h, loads in N, rim angles $\theta$ in rad;
 each a sequence of length $B$ or one value for every member) and returns a `FlexBatch`:
-calling it runs all $B$ members in two compiled, vmapped stages (`split_solve`: the traced
-starts on one device, then the simulations split over the JAX devices) and returns one `Trace`
-whose arrays carry a leading member axis.
+calling it runs all $B$ simulations in one compiled, vmapped call split over the JAX devices
+(`split_run`) and returns one `Trace` whose arrays carry a leading member axis.
 
 Per member, at build time (not the hot path):
 
@@ -14,11 +13,12 @@ Per member, at build time (not the hot path):
   time) carrying the member's load $F_i$ (N; fixed axle and drum only: the quarter car's load
   is its masses' weight);
 - **start**: the steady-rolling static shape (`flexring_static.static_solve`, the build's
-  compiled Newton solve, once per member) at spin $\Omega_i = V_i / R$ with the rim at $\theta_i$, and its
-  velocities (`rolling_start`); inside the solve the traced start refines it exactly as a
-  single run does (`flexring_model.steady_start`);
-- **step**: the stable velocity Verlet step $\Delta t_i$ at that state (`longest_step`,
-  `STEP_SAFETY`, dividing the output interval); the batch integrates every member with the
+  compiled Newton solve, once per member) at spin $\Omega_i = V_i / R$ with the rim at $\theta_i$,
+  refined as a single run's traced start refines it (`flexring_model.settled_start`: the
+  same iterations with the same compiled Newton loop, so no start is compiled for the batch),
+  and its velocities (`rolling_start`);
+- **step**: the stable velocity Verlet step $\Delta t_i$ at that state (`longest_step`, its
+  stiffness from the Newton Jacobian, `STEP_SAFETY`, dividing the output interval); the batch integrates every member with the
   common $\Delta t = \min_i \Delta t_i$ (or the scenario's `dt`, checked against every
   member's limit), one static step count for the whole batch. A member whose own step is
   the common one gets the single run's result (to rounding: batched arithmetic may differ in
@@ -28,7 +28,14 @@ Leaves that are the same in every member (a shared parameter, the road) enter th
 solve once (`in_axes = None`, `stack_members`); the rest are stacked on a leading axis.
 The simulations are split over the most JAX devices that divide $B$ evenly (`devices_for`;
 on a CPU, `jax.config.update("jax_num_cpu_devices", n)` before JAX starts gives n of them,
-as the CLI's `--cpu-devices` does); the starts run on the default device (`split_solve` says why).
+as the CLI's `--cpu-devices` does).
+
+The starts are computed at build time, not traced: a batch is a fixed set of runs (to
+differentiate a flexible ring run, use the build's own solve, whose start is traced). The
+traced starts, vmapped (a `while_loop` around LAPACK's LU), took 8 s to compile for 100
+segments and hung in their first call when split over 2 XLA CPU devices (every thread
+waiting on a futex, 2026-12-18, jax 0.10.2); the simulations alone split, and run 1.8x
+faster on 2 devices than on one (`docs/flexring_batch.md`).
 """
 
 from __future__ import annotations
@@ -75,35 +82,27 @@ def devices_for(n: int) -> list:
     return devices[:k]
 
 
-def split_solve(sim, ts, road, axes, n: int):
-    """`(starts, run, devices)`: the batch's two compiled stages.
-
-    `starts(params, rig, start) -> (q0, qd0, converged)`: every member's traced steady-rolling
-    start (`flexring_model.steady_start`), vmapped on the default device. `run(params, rig,
-    q0, qd0) -> Trace`: the simulations, vmapped and split over `devices_for(n)` (a `Mesh`
-    along the members; the leaves shared by every member replicated). Two stages because the
-    traced start (a `while_loop` around LAPACK's LU) hung in its first call when split over
-    2 XLA CPU devices (every thread waiting on a futex, 2026-12-18, jax 0.10.2), while the
-    simulation alone splits, and runs 1.8x faster on 2 devices than on one
-    (`docs/flexring_batch.md`).
-    """
+def split_run(sim, ts, road, axes, n: int):
+    """`(run, devices)`: `run(params, rig, q0, qd0) -> Trace`, the batch's simulations (`sim`,
+    `make_flex_simulator`'s run, on the samples `ts`), vmapped over `axes` = (params, rig) and
+    split over `devices_for(n)` (a `Mesh` along the members; the leaves shared by every member
+    replicated)."""
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-    from .flexring_model import make_run, steady_start
+    from .flexring_model import make_run
 
-    p_ax, r_ax, _ = axes
-    starts = jax.jit(jax.vmap(lambda p, r, s: steady_start(p, road, r, s.q0), in_axes=axes))
+    p_ax, r_ax = axes
     one = make_run(sim, ts)
     devs = devices_for(n)
     f = jax.vmap(lambda p, r, q0, qd0: one(p, r, road, q0, qd0)[0], in_axes=(p_ax, r_ax, 0, 0))
     if len(devs) == 1:
-        return starts, jax.jit(f), devs
+        return jax.jit(f), devs
     mesh = Mesh(np.array(devs), ("member",))
     split, same = NamedSharding(mesh, PartitionSpec("member")), NamedSharding(mesh, PartitionSpec())
     # None (a leaf shared by every member) is a leaf here, not an empty subtree: it is replicated
     shard = lambda ax: jax.tree_util.tree_map(lambda a: split if a == 0 else same, ax, is_leaf=lambda a: a is None)  # noqa: E731
     run = jax.jit(f, in_shardings=(shard(p_ax), shard(r_ax), split, split), out_shardings=split)
-    return starts, run, devs
+    return run, devs
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -113,33 +112,34 @@ class FlexBatch:
     | field | meaning |
     |---|---|
     | `built` | the `Built` it came from (road, scenario, model) |
-    | `params`, `rig`, `start` | the members' parameters, rigs (`FlexRig`) and starts (`FlexStart`), stacked where they differ |
-    | `axes` | `(params, rig, start)` axes: 0 on stacked leaves, None on shared ones |
+    | `params`, `rig` | the members' parameters and rigs (`FlexRig`), stacked where they differ |
+    | `start` | the members' settled starts (`FlexStart`, stacked) |
+    | `converged` | per member: its start's refinement converged (`settled_start`; else its trace is not ok) |
+    | `axes` | `(params, rig)` axes: 0 on stacked leaves, None on shared ones |
     | `members` | per member: `speed_kmh`, `load_N`, `theta_rad`, `deflection_m`, `dt_limit_s`, `dt_own_s` (its own stable step) |
     | `dt`, `steps` | s, the common step; steps per run |
     | `devices` | how many JAX devices the simulations are split over |
-    | `starts`, `run` | the two compiled stages (`split_solve`) |
+    | `run` | the compiled, vmapped simulations (`split_run`) |
     """
 
     built: Any
     params: Any
     rig: Any
     start: Any
+    converged: np.ndarray
     axes: tuple
     members: tuple
     dt: float
     steps: int
     devices: int
-    starts: Any  # jitted vmapped (params, rig, start) -> (q0, qd0, converged), one device
     run: Any  # jitted vmapped (params, rig, q0, qd0) -> Trace, split over `devices`
 
     def __len__(self) -> int:
         return len(self.members)
 
     def __call__(self) -> Trace:
-        q0, qd0, converged = self.starts(self.params, self.rig, self.start)
-        tr = self.run(self.params, self.rig, q0, qd0)
-        return tr._replace(ok=tr.ok & converged)
+        tr = self.run(self.params, self.rig, self.start.q0, self.start.qd0)
+        return tr._replace(ok=tr.ok & self.converged)
 
     def member(self, tr: Trace, i: int) -> Trace:
         """Member `i`'s trace (NumPy arrays) of a batch trace `tr`."""
@@ -173,9 +173,9 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     every member. `dt` (s): the common step (default: the shortest member's stable step).
     See the module docstring.
     """
-    from ..flexring_sim import make_flex_simulator, rolling_start, stable_step
-    from .flexring_model import FlexStart
-    from .flexring_static import longest_step, static_solve
+    from ..flexring_sim import make_flex_simulator, stable_step
+    from .flexring_model import FlexStart, settled_start
+    from .flexring_static import longest_step, static_solve, stiffness_from
 
     if b.model.name != "flexring":
         raise ValueError(f"build_batch: model = {b.model.name!r}; the batch is the flexible ring's (model flexring)")
@@ -200,17 +200,19 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     rigs = [eqx.tree_at(lambda r: r.load, b.model.rig_at(b, v / 3.6), f) for v, f in zip(speeds, lds)]
     p_st, p_ax = stack_members(ps)
     r_st, r_ax = stack_members(rigs)
-    # each member's start and stable step: the build's compiled static solve and step limit, once
-    # per member (build time, not the hot path; vmapping them would only compile them again)
-    q0, qd0, info, limits = [], [], [], []
+    # each member's start and stable step: the build's compiled Newton loop, once per member
+    # (build time, not the hot path; vmapping it would only compile it again)
+    q0, qd0, conv, info, limits = [], [], [], [], []
     for p, r, th in zip(ps, rigs, ths):
         spin = float(r.speed) / float(p.r_belt)
         q, inf = static_solve(p, b.road, float(r.load), x_r=float(r.x_start), spin=spin, z_road=float(r.z_road0),
                               theta=th)
+        q, qd, ok, (_, J) = settled_start(p, b.road, r, q)
         q0.append(q)
-        qd0.append(rolling_start(p, q, r.speed, spin))
+        qd0.append(qd)
+        conv.append(ok)
         info.append(inf)
-        limits.append(longest_step(p, b.road, q)[0])
+        limits.append(longest_step(p, b.road, q, stiffness_from(p, J, spin))[0])
     q0, qd0 = jnp.stack(q0), jnp.stack(qd0)
     own = [stable_step(float(lim), scn.sample_rate) for lim in limits]
     if dt is None:
@@ -224,10 +226,10 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
                                                               return_states=True)
     road = b.road
     start = FlexStart(q0, qd0)
-    axes = (p_ax, r_ax, FlexStart(0, 0))
-    starts, run, devs = split_solve(sim, b.solver.ts, road, axes, n)
+    run, devs = split_run(sim, b.solver.ts, road, (p_ax, r_ax), n)
     members = tuple({"speed_kmh": v, "load_N": f_, "theta_rad": th, "deflection_m": inf["deflection_m"],
                      "dt_limit_s": float(lim), "dt_own_s": o}
                     for v, f_, th, inf, lim, o in zip(speeds, lds, ths, info, limits, own))
     steps = sim.steps_per_sample * (len(b.solver.ts) - 1)
-    return FlexBatch(b, p_st, r_st, start, axes, members, float(sim.dt), steps, len(devs), starts, run)
+    return FlexBatch(b, p_st, r_st, start, np.array(conv), (p_ax, r_ax), members, float(sim.dt), steps, len(devs),
+                     run)

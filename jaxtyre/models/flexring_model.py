@@ -67,37 +67,36 @@ class FlexStart(eqx.Module):
     qd0: jnp.ndarray
 
 
+def _guess(p, rig, guess):
+    """The start's unknowns y = (X flat, z_r) from `guess` (a solved state), translated to the rig's
+    start position; its rim angle (0 from a build; `static_solve(theta=)` turns the belt)."""
+    from .flexring import RIM_THETA, RIM_X
+    from .flexring_static import unknowns
+
+    n = 2 * p.n_seg
+    y = unknowns(p, guess)
+    y = y.at[0:n:2].add(rig.x_start - guess[RIM_X])
+    return y, guess[RIM_THETA]
+
+
+_guess_jit = jax.jit(_guess)
+
+
 def _traced_start(p, road, rig, guess):
     """Steady-rolling start for traced parameters and rig (see the module docstring)."""
-    from .flexring import RIM_THETA, RIM_X, RIM_Z
-    from .flexring_static import _newton_parts, _pack
+    from .flexring_static import _newton_parts, _pack, newton_loop
 
     n = 2 * p.n_seg
     spin = rig.speed / p.r_belt
     x_r = rig.x_start
-    shift = x_r - guess[RIM_X]
-    X = guess[:n].reshape(p.n_seg, 2).at[:, 0].add(shift)
-    y = jnp.concatenate([X.reshape(-1), guess[RIM_Z][None]])
     sg = jax.lax.stop_gradient
-    p_, x_, load_, spin_, road_ = sg(p), sg(x_r), sg(rig.load), sg(spin), sg(road)
-    theta = sg(guess[RIM_THETA])  # the guess's rim angle (0 from a build; static_solve(theta=) turns the belt)
-
-    tight = NEWTON_TIGHT * jnp.maximum(load_, 1.0)
-
-    def cond(c):
-        _, it, res = c
-        return (it < NEWTON_ITERS) & (res > tight)
-
-    def body(c):
-        y, it, _ = c
-        r, J = _newton_parts(p_, road_, y, x_, load_, spin_, theta)
-        step = jnp.linalg.solve(J, -r)
-        scale = jnp.minimum(1.0, 2e-3 / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
-        return y + scale * step, it + 1, jnp.max(jnp.abs(r))
-
+    y, theta = _guess(p, rig, guess)
+    theta = sg(theta)
     # iterate until the residual is below NEWTON_TIGHT of the load (from the build's shape at
     # the build's parameters: one or two steps); never differentiated (stop_gradient)
-    y, _, _ = jax.lax.while_loop(cond, body, (sg(y), jnp.asarray(0), jnp.asarray(jnp.inf, dtype=y.dtype)))
+    load_ = sg(rig.load)
+    y, _, _, _, _ = newton_loop(sg(p), sg(road), sg(y), sg(x_r), load_, sg(spin), theta,
+                                NEWTON_TIGHT * jnp.maximum(load_, 1.0), NEWTON_ITERS)
     y = sg(y)
     r, J = _newton_parts(p, road, y, x_r, rig.load, spin, theta)
     y = y - jnp.linalg.solve(sg(J), r)  # value unchanged at convergence; carries dy/dtheta
@@ -114,10 +113,33 @@ def steady_start(p, road, rig, guess):
     return q0, rolling_start(p, q0, rig.speed, rig.speed / p.r_belt), converged
 
 
+def settled_start(p, road, rig, guess):
+    """`(q0, qd0, converged, (r, J))`: what `steady_start` returns, computed at build time (not traced).
+
+    The same iterations with the static solve's compiled `newton_loop` (no compilation of its
+    own) and the final Newton step in NumPy; equal to `steady_start` to rounding. Also returns the
+    static equations' residual and Jacobian at the last iterate (`flexring_static.stiffness_from`).
+    """
+    from ..flexring_sim import rolling_start_jit
+    from .flexring_static import newton_jit, state_of
+
+    f = jnp.float64
+    spin = float(rig.speed) / p.r_belt
+    load = float(rig.load)
+    y, theta = _guess_jit(p, rig, guess)
+    y, _, _, r, J = newton_jit(p, road, y, f(rig.x_start), f(load), f(spin), theta,
+                               f(NEWTON_TIGHT * max(load, 1.0)), NEWTON_ITERS)
+    r, J = np.asarray(r), np.asarray(J)
+    y = np.asarray(y) - np.linalg.solve(J, r)
+    converged = bool(np.max(np.abs(r)) < NEWTON_TOL * max(load, 1.0) * 10.0)
+    q0 = state_of(p, jnp.asarray(y), f(rig.x_start), theta)
+    return q0, rolling_start_jit(p, q0, f(rig.speed), f(spin)), converged, (r, J)
+
+
 def make_run(sim, ts):
     """`run(params, rig, road, q0, qd0) -> (Trace, q at each sample)`: `sim` (`make_flex_simulator`'s
     run) from the start `(q0, qd0)` on the output samples `ts` (s); the second stage of `make_solve`
-    (and of `flexring_batch.split_solve`)."""
+    (and of `flexring_batch.split_run`)."""
     from ..flexring_sim import to_trace
 
     def run(params, rig_, road, q0, qd0):

@@ -52,61 +52,103 @@ def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin, theta=0.0):
     return residual(y), jax.jacfwd(residual)(y)
 
 
-def _newton(p: FlexRingParams, road, load, x_r, spin, z_road, deflection_guess, theta):
-    r"""Newton's method of `static_solve` as one `lax.while_loop` (vmappable): `(y, steps, residual)`.
+def newton_loop(p: FlexRingParams, road, y0, x_r, load, spin, theta, tol, max_steps):
+    r"""Step-limited Newton iterations on the static equations (vmappable): `(y, steps, residual, r, J)`.
 
-    From the circle at the guessed deflection; each step solves $J\,\Delta y = -r$ and is cut to
-    2 mm of node travel (the contact set changes between iterations); it stops once
-    $\max|r| <$ 1e-6 of the load, or after `MAX_NEWTON` evaluations.
+    From `y0` = (X flat, $z_r$), while $\max|r(y)| \ge$ `tol` (N) and fewer than `max_steps`
+    steps were taken: solve $J\,\Delta y = -r$, cut the step to 2 mm of node travel (the contact
+    set changes between iterations), step. Returns the last iterate, the steps taken, its
+    residual norm and its residual and Jacobian (`_newton_parts`). One function for both starts:
+    `static_solve` (from the circle, `tol` 1e-6 of the load) and the rolling start's refinement
+    (`flexring_model.steady_start`, from a solved shape to `NEWTON_TIGHT` of the load).
     """
-    z_r = z_road + p.r_free - deflection_guess
-    X = circle(p, jnp.stack([x_r, z_r]), theta)
-    y0 = jnp.concatenate([X.reshape(-1), jnp.atleast_1d(z_r)])
-    tol = 1e-6 * jnp.maximum(load, 1.0)
-
-    def parts(y):
-        r, J = _newton_parts(p, road, y, x_r, load, spin, theta)
-        return r, J, jnp.max(jnp.abs(r))
 
     def cond(c):
-        _, it, _, _, res = c
-        return (res >= tol) & (it < MAX_NEWTON - 1)
+        return ~c[-1]
 
     def body(c):
-        y, it, r, J, _ = c
+        # the residual and Jacobian once per iteration (traced once: they dominate the compilation)
+        y, it, _, _, _, _ = c
+        r, J = _newton_parts(p, road, y, x_r, load, spin, theta)
+        res = jnp.max(jnp.abs(r))
+        done = (res < tol) | (it >= max_steps)
         step = jnp.linalg.solve(J, -r)
-        scale = jnp.minimum(1.0, 2e-3 / jnp.max(jnp.abs(step)))
-        y = y + scale * step
-        return (y, it + 1) + parts(y)
+        scale = jnp.minimum(1.0, 2e-3 / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
+        return jnp.where(done, y, y + scale * step), it + jnp.where(done, 0, 1), res, r, J, done
 
-    y, it, _, _, res = jax.lax.while_loop(cond, body, (y0, jnp.asarray(0)) + parts(y0))
-    return y, it, res
+    n = y0.shape[0]
+    init = (y0, jnp.asarray(0), jnp.asarray(jnp.inf, y0.dtype), jnp.zeros_like(y0), jnp.zeros((n, n), y0.dtype),
+            jnp.asarray(False))
+    y, it, res, r, J, _ = jax.lax.while_loop(cond, body, init)
+    return y, it, res, r, J
 
 
-_newton_jit = jax.jit(_newton)
+#: `newton_loop` compiled: every static solve and every refined start of a build share its one compilation
+newton_jit = jax.jit(newton_loop)
+
+
+def unknowns(p: FlexRingParams, q):
+    """The static equations' unknowns y = (X flat, $z_r$) of a state `q`."""
+    return jnp.concatenate([q[: 2 * p.n_seg], q[RIM_Z][None]])
+
+
+@jax.jit
+def state_of(p: FlexRingParams, y, x_r, theta):
+    """The state q of the unknowns y = (X flat, $z_r$) with the rim at `x_r` (m), `theta` (rad)."""
+    n = 2 * p.n_seg
+    return _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
+
+
+@jax.jit
+def _circle_unknowns(p: FlexRingParams, x_r, z_r, theta):
+    return unknowns(p, _pack(p, circle(p, jnp.stack([x_r, z_r]), theta), x_r, z_r, theta))
 
 
 def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: float = 0.0,
-                 z_road: float = 0.0, deflection_guess: float | None = None, theta: float = 0.0):
+                 z_road: float = 0.0, deflection_guess: float | None = None, theta: float = 0.0,
+                 with_jacobian: bool = False):
     """Static shape under `load` (N): returns `(q, info)`; `q` has the rim at $\\theta$ = `theta` (rad).
 
     `theta` turns the rim, and the belt's nodes with it, forward: the same tyre with its
     segments at another phase against the road (a whole segment, `p.dphi`, is the same shape).
-    The Newton iterations run compiled, in one call (`_newton`); `static_solve_batch` solves
-    many starts at once.
+    Newton's method (`newton_loop`, compiled, one call) from the circle at the guessed
+    deflection until the residual is below 1e-6 of the load, at most `MAX_NEWTON` evaluations.
+`with_jacobian=True` returns `(q, info, J)`, J the static equations' Jacobian at `q`
+(`stiffness_from` turns it into the nodes' stiffness).
 
     Raises ValueError when Newton's method does not converge (residual above 1e-6 of the load).
     """
     n = 2 * p.n_seg
     guess = load / 2e5 if deflection_guess is None else deflection_guess
     f = jnp.float64
-    y, it, res = _newton_jit(p, road, f(load), f(x_r), f(spin), f(z_road), f(guess), f(theta))
+    y0 = _circle_unknowns(p, f(x_r), f(z_road + p.r_free - guess), f(theta))
+    y, it, res, _, J = newton_jit(p, road, y0, f(x_r), f(load), f(spin), f(theta), f(1e-6 * max(load, 1.0)),
+                                  MAX_NEWTON - 1)
     res_norm = float(res)
     if not res_norm < 1e-6 * max(load, 1.0):
         raise ValueError(f"flexring static solve at load = {load:g} N did not converge "
                          f"(residual {res_norm:.3g} N after {MAX_NEWTON} Newton steps)")
-    q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
-    return q, {"iterations": int(it), "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
+    q = state_of(p, y, f(x_r), f(theta))
+    info = {"iterations": int(it), "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
+    return (q, info, np.asarray(J)) if with_jacobian else (q, info)
+
+
+def stiffness_from(p: FlexRingParams, J, spin: float) -> np.ndarray:
+    r"""The nodes' stiffness $K = -\partial Q/\partial X$ (N/m, interleaved x, z) from the static
+    equations' Jacobian `J` (`newton_loop`) at `spin` (rad/s).
+
+    The node rows of the residual are $Q(X) - m\Omega^2 L X/\Delta\varphi^2 - m g$ with $L$ the
+    cyclic second difference along the belt (each coordinate on its own), so
+    $K = -(J_{XX} + m\Omega^2 L/\Delta\varphi^2)$: what `_stiffness` differentiates, without
+    compiling it again.
+    """
+    n = 2 * p.n_seg
+    eye = np.eye(n)
+    lap = np.roll(eye, 2, axis=1) + np.roll(eye, -2, axis=1) - 2.0 * eye
+    return -(np.asarray(J)[:n, :n] + float(p.m_node) * spin**2 / float(p.dphi) ** 2 * lap)
+
+
+_strains_jit = jax.jit(strains)
 
 
 def contact_length(p: FlexRingParams, road, q) -> float:
@@ -115,7 +157,7 @@ def contact_length(p: FlexRingParams, road, q) -> float:
     The blocks in belt order; the crossings on either side of the bottom's contact run are
     interpolated linearly in the penetration, so the length varies smoothly with the load.
     """
-    g = strains(p, road, q)
+    g = _strains_jit(p, road, q)
     delta = np.asarray(g.delta).reshape(-1)
     x = np.asarray(g.x_tip).reshape(-1)
     m = delta.size
@@ -160,22 +202,24 @@ def _damping(p: FlexRingParams, road, q):
         jnp.zeros(n))
 
 
-def longest_step(p: FlexRingParams, road, q) -> tuple[float, float]:
+def longest_step(p: FlexRingParams, road, q, K=None) -> tuple[float, float]:
     r"""Longest stable velocity Verlet step (s) at `q`, and the fastest natural frequency (rad/s).
 
     Per mode $i$ of the nodes linearised at `q` (contact included): $\omega_i\,\Delta t <
     2(\sqrt{1 + \zeta_i^2} - \zeta_i)$, the limit of the kick-drift-kick scheme with the
     damping force taken at the half-step velocity; $\zeta_i = \phi_i^\top C \phi_i / (2\omega_i)$
-    from the mass-normalised mode shapes.
+    from the mass-normalised mode shapes. `K`: the nodes' stiffness at `q` when known
+    (`stiffness_from`), else differentiated here.
     """
-    return _step_limit(np.asarray(_stiffness(p, road, q)), np.asarray(_damping(p, road, q)), float(p.m_node))
+    K = np.asarray(_stiffness(p, road, q)) if K is None else np.asarray(K)
+    return _step_limit(K, np.asarray(_damping(p, road, q)), float(p.m_node))
 
 
 def _step_limit(K: np.ndarray, C: np.ndarray, m: float) -> tuple[float, float]:
     """`longest_step`'s limit (s) and fastest frequency (rad/s) from the nodes' K, C and mass m."""
     w2, vec = np.linalg.eigh(0.5 * (K + K.T) / m)
     w = np.sqrt(np.maximum(w2, 1e-12))
-    zeta = np.einsum("ik,ij,jk->k", vec, 0.5 * (C + C.T) / m, vec) / (2.0 * w)
+    zeta = np.sum(vec * ((0.5 * (C + C.T) / m) @ vec), axis=0) / (2.0 * w)
     limit = 2.0 * (np.sqrt(1.0 + zeta**2) - zeta) / w
     return float(np.min(limit)), float(np.max(w))
 
