@@ -84,6 +84,54 @@ def test_forces_at_every_window_position_relabelled(cleat):
     assert any(s0 + w > p.n_seg for s0 in starts) and any(s0 + w <= p.n_seg for s0 in starts)
 
 
+def test_banded_jacobians_equal_the_dense_ones(cleat):
+    """The static equations' Jacobian and the damping matrix from the coloured tangents
+    (`flexring_static.banded_jacobian`) equal `jax.jacfwd`'s, with the cleat in the contact, at
+    the state as it is and relabelled so that the contact window wraps past node 0; the node
+    block really is banded (`BAND` nodes), and the stiffness from the Newton Jacobian
+    (`stiffness_from`) is the one differentiated directly."""
+    from jaxtyre.models import flexring_static as st
+
+    _, _, b = cleat
+    p, road = b["params"], b["road"]
+    n = 2 * p.n_seg
+    i = int(np.argmax(b["states"][:, fr.RIM_X] > 0.0))  # the cleat under the tyre
+    q0 = np.asarray(b["states"][i])
+    w = fr.window_segments(p)
+    wraps = []
+    for k in range(p.n_seg):
+        qk = q0.copy()
+        qk[:n] = np.roll(q0[:n].reshape(p.n_seg, 2), k, axis=0).reshape(-1)
+        qk[fr.RIM_THETA] += k * p.dphi
+        s0 = int(np.asarray(fr.window(p, jnp.asarray(qk[fr.RIM_THETA])))[0])
+        if k == 0 or (s0 + w > p.n_seg and not wraps[1:]):
+            wraps.append(qk)
+    assert len(wraps) == 2
+    ps = p.replace(mu0=0.0, ct_block=0.0)
+    node = np.arange(n) // 2
+    d = np.abs(node[:, None] - node[None, :])
+    far = np.minimum(d, p.n_seg - d) > st.BAND
+    for q in map(jnp.asarray, wraps):
+        spin = 8.0  # rad/s
+        args = (q[fr.RIM_X], 5000.0, spin, q[fr.RIM_THETA])
+        y = st.unknowns(p, q)
+        _, J = st._newton_parts(p, road, y, *args)
+        dense = jax.jacfwd(lambda u: st._newton_parts(p, road, u, *args)[0])(y)
+        scale = float(jnp.max(jnp.abs(dense)))
+        assert float(jnp.max(jnp.abs(J - dense))) < 1e-13 * scale
+        assert float(jnp.max(jnp.abs(dense[:n, :n][far]))) == 0.0  # the band holds
+        assert int(jnp.sum(dense[n, :n] != 0)) > n // 2  # the rim's row is dense
+        K = np.asarray(st._stiffness(p, road, q))
+        np.testing.assert_allclose(st.stiffness_from(p, np.asarray(J), spin), K, rtol=0, atol=1e-12 * np.max(np.abs(K)))
+        tips = fr.strains(p, road, q).x_tip
+        C = st._damping(p, road, q)
+        Cd = -jax.jacfwd(lambda v: fr.tyre_forces(ps, road, q, jnp.zeros_like(q).at[:n].set(v), tips, 1.0).Q[:n])(
+            jnp.zeros(n))
+        assert float(jnp.max(jnp.abs(Cd))) > 0.0
+        assert float(jnp.max(jnp.abs(C - Cd))) < 1e-13 * float(jnp.max(jnp.abs(Cd)))
+        assert float(jnp.sum(fr.strains(p, road, q).delta > 0)) > 10  # blocks in contact
+
+
 @pytest.mark.parametrize("name", ["frey_ps2", "tno_205_60r15"])
 def test_ring_frequencies_match_the_analytic_ring(name):
     modes = ring_modes(flexring_tyre(name), n_max=3)

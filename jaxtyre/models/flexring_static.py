@@ -49,7 +49,56 @@ def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin, theta=0.0):
         f = f.at[:, 1].add(-p.m_node * G)
         return jnp.concatenate([f.reshape(-1), jnp.atleast_1d(Q[RIM_Z] - load)])
 
-    return residual(y), jax.jacfwd(residual)(y)
+    return banded_jacobian(residual, y, p.n_seg)
+
+
+#: node reach of the static equations: node i's forces depend on nodes i-2 .. i+2 (bending couples a
+#: node's angle to its neighbours'); the rim's z couples to all (`tests/test_flexring.py` checks it)
+BAND = 2
+
+
+def _colouring(n_seg: int, rim: bool):
+    """(g, rows, columns, colours, tangents): the compression of the banded node block (static, NumPy)."""
+    g = next(d for d in range(2 * BAND + 1, n_seg + 1) if n_seg % d == 0)  # nodes g apart share a colour
+    n = 2 * n_seg
+    tangent = np.zeros((2 * g + rim, n + rim))
+    for j in range(n_seg):
+        for k in (0, 1):
+            tangent[2 * (j % g) + k, 2 * j + k] = 1.0
+    if rim:
+        tangent[2 * g, n] = 1.0  # the rim's z: a column of its own
+    rows, cols, colour = [], [], []
+    for i in range(n):
+        for dj in range(-BAND, BAND + 1):
+            j = (i // 2 + dj) % n_seg
+            for k in (0, 1):
+                rows.append(i)
+                cols.append(2 * j + k)
+                colour.append(2 * (j % g) + k)
+    return g, np.array(rows), np.array(cols), np.array(colour), tangent
+
+
+def banded_jacobian(fn, y, n_seg: int, rim: bool = True):
+    r"""`(fn(y), J)`: `fn`'s value and Jacobian (`jax.jacfwd`'s, to rounding) from $2g$ (+1)
+    forward tangents (and one reverse one) instead of one per unknown.
+
+    `y` is the nodes' coordinates (x, z interleaved), and with `rim` the rim's z last; so is
+    `fn(y)`, its last entry then the rim's equation. The node rows depend on the nodes within
+    `BAND` only, so the node columns are compressed (Curtis-Powell-Reid colouring): nodes $g$
+    apart ($g \ge 2\,$`BAND` + 1, the least such divisor of $N$) share a tangent per coordinate,
+    and each entry is read back from its colour's product. With `rim`, the rim's z column
+    (dense) gets its own tangent and the rim's row (dense) one reverse product.
+    """
+    g, rows, cols, colour, tangent = _colouring(n_seg, rim)
+    n = 2 * n_seg
+    r, lin = jax.linearize(fn, y)
+    JV = jax.vmap(lin)(jnp.asarray(tangent, dtype=y.dtype))  # J @ tangent, one row per tangent
+    J = jnp.zeros((n + rim, n + rim), dtype=y.dtype).at[rows, cols].set(JV[colour, rows])
+    if not rim:
+        return r, J
+    J = J.at[:, n].set(JV[2 * g])
+    (rim_row,) = jax.linear_transpose(lin, y)(jnp.zeros_like(r).at[n].set(1.0))
+    return r, J.at[n].set(rim_row)
 
 
 def newton_loop(p: FlexRingParams, road, y0, x_r, load, spin, theta, tol, max_steps):
@@ -198,8 +247,8 @@ def _damping(p: FlexRingParams, road, q):
     n = 2 * p.n_seg
     tips = strains(p, road, q).x_tip
     ps = p.replace(mu0=0.0, ct_block=0.0)
-    return -jax.jacfwd(lambda v: tyre_forces(ps, road, q, jnp.zeros_like(q).at[:n].set(v), tips, 1.0).Q[:n])(
-        jnp.zeros(n))
+    fn = lambda v: tyre_forces(ps, road, q, jnp.zeros_like(q).at[:n].set(v), tips, 1.0).Q[:n]  # noqa: E731
+    return -banded_jacobian(fn, jnp.zeros(n, dtype=q.dtype), p.n_seg, rim=False)[1]
 
 
 def longest_step(p: FlexRingParams, road, q, K=None) -> tuple[float, float]:
