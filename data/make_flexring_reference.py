@@ -187,13 +187,10 @@ def phase_runs(tests):
     if fb.dt != b.dt:
         raise RuntimeError(f"the phase runs' common step {fb.dt} s is not the build's {b.dt} s")
     t2 = time.perf_counter()
-    run = fb.run.lower(fb.params, fb.rig, fb.start.q0, fb.start.qd0).compile()
+    tr = jax.block_until_ready(fb())
     t3 = time.perf_counter()
-    tr = jax.block_until_ready(run(fb.params, fb.rig, fb.start.q0, fb.start.qd0))
-    tr = tr._replace(ok=tr.ok & fb.converged)
-    t4 = time.perf_counter()
-    print(f"build {t1 - t0:.1f} s, {len(fb)} starts {t2 - t1:.1f} s, compile {t3 - t2:.1f} s, "
-          f"{len(fb)} runs {t4 - t3:.1f} s on {fb.devices} device(s)", file=sys.stderr)
+    print(f"build {t1 - t0:.1f} s, {len(fb)} starts (the simulations compiling meanwhile) {t2 - t1:.1f} s, "
+          f"{len(fb)} runs {t3 - t2:.1f} s on {fb.devices} device(s)", file=sys.stderr)
     out = {}
     q0 = np.asarray(fb.start.q0)
     for j, (speed, load) in enumerate(tests):

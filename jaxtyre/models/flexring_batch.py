@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Optional, Sequence
 
 import equinox as eqx
@@ -200,6 +201,14 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     rigs = [eqx.tree_at(lambda r: r.load, b.model.rig_at(b, v / 3.6), f) for v, f in zip(speeds, lds)]
     p_st, p_ax = stack_members(ps)
     r_st, r_ax = stack_members(rigs)
+    # the simulations at the build's step (the common one unless a member needs a shorter step or
+    # `dt` says otherwise) compile on another thread while the members' starts are solved: XLA's
+    # compiler and the Newton iterations keep two cores busy; compiling populates `run`'s cache
+    guess, devs = split_run(b.solver.run, b.solver.ts, b.road, (p_ax, r_ax), n)
+    spec = jax.ShapeDtypeStruct((n, b.solver.run.n_coords), jnp.asarray(b.extra.q0).dtype)
+    pool = ThreadPoolExecutor(1)
+    compiling = pool.submit(lambda: guess.lower(p_st, r_st, spec, spec).compile())
+    pool.shutdown(wait=False)
     # each member's start and stable step: the build's compiled Newton loop, once per member
     # (build time, not the hot path; vmapping it would only compile it again)
     q0, qd0, conv, info, limits = [], [], [], [], []
@@ -222,11 +231,13 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
         i = bad[0]
         raise ValueError(f"dt = {dt:g} s is more than velocity Verlet survives for member {i} (its stability "
                          f"limit is {limits[i]:.3g} s)")
-    sim = b.solver.run if dt == b.dt else make_flex_simulator(b.params, b.rig, scn.duration, scn.sample_rate, dt,
-                                                              return_states=True)
-    road = b.road
+    compiling.result()  # raises what compiling raised
+    if dt == b.dt:
+        sim, run = b.solver.run, guess
+    else:
+        sim = make_flex_simulator(b.params, b.rig, scn.duration, scn.sample_rate, dt, return_states=True)
+        run, devs = split_run(sim, b.solver.ts, b.road, (p_ax, r_ax), n)
     start = FlexStart(q0, qd0)
-    run, devs = split_run(sim, b.solver.ts, road, (p_ax, r_ax), n)
     members = tuple({"speed_kmh": v, "load_N": f_, "theta_rad": th, "deflection_m": inf["deflection_m"],
                      "dt_limit_s": float(lim), "dt_own_s": o}
                     for v, f_, th, inf, lim, o in zip(speeds, lds, ths, info, limits, own))
