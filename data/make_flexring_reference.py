@@ -36,11 +36,14 @@ the cleat arrives. So each file is the mean, sample by sample (`Fx_N`, `Fz_N`, `
 of `N_PHASE` = 16 runs k = 0..15 that differ only in that phase: run k starts from the
 steady-rolling static shape solved with the rim, and the belt on it, turned forward by
 theta = k/16 of a segment angle (2 pi / 100), `static_solve(..., theta=)`, and otherwise
-is run 0 (the same build, road, rig, step and compiled solve; the cleat at the same time and
+is run 0 (the same rig, step and road; the cleat at the same time and
 place, so the written samples stay at t = 0, 0.0005, ... s with the cleat at 0.25 s), as if the
-cleat came k/16 of a segment passing (2 pi r_belt / 100 / V) later. Run 0 is the `jaxtyre simulate`
-run as it is (the batch's member 0: equal to rounding), the set's previous version of each file (bitwise at 40 km/h, 5778 N; the same
-peaks in all 7); a turn by a whole segment reproduces it within 2e-7 N (10 and 40 km/h,
+cleat came k/16 of a segment passing (2 pi r_belt / 100 / V) later. All 7 x 16 runs are one
+batch (`phase_runs`): one build, the slowest test's command (10 km/h, 4000 N; its road, on the
+same 1 mm grid as every command's, serves up to 40 km/h), every member at its test's speed and
+load with its own start. Run 0 of a file is its `jaxtyre simulate` command's run (its own
+build and road) within 1.5e-8 N at every sample (`COMPARE_RUN0=1` measures it, 2026-12-18);
+a turn by a whole segment reproduces it within 2e-7 N (10 and 40 km/h,
 5778 N). The phase spread (max - min over the 16 runs) is 265-814 N in the
 Fx maximum, 159-522 N in the Fx minimum and 49-124 N in the Fz maximum (every file's header
 lists the 16 values; measured 2026-12-18 with the seed 002 Eq. 3 tread blocks; the figures
@@ -65,12 +68,13 @@ Fz (t < 0.15 s) and their ripple, the model's discretisation, step and static fa
 parameters. Each folder's `index.csv` lists its files with their
 `--measured FILE@speed=..,load=..` options and run 0's command.
 
-Run: .venv/bin/python data/make_flexring_reference.py   (169 s on the 2 quiet cores, 2026-12-18,
-23-27 s per file, most of it each file's build and compilation: 7 builds, each file's 16 runs
-one vmapped batch, `flexring_batch.build_batch`, its simulations split over one XLA CPU device
-per core; 300 s on one device with the cores shared, 664 s before the forces' x/z layout, 1085 s
-as 112 single runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR writes the
-files into DIR/flexring and DIR/flexring_holdout instead, to compare)
+Run: .venv/bin/python data/make_flexring_reference.py   (28 s on the 2 quiet cores, 2026-12-18:
+import 2.5 s, the build 7 s, 112 starts 4.5 s while the simulations compile on the other core,
+the 112 runs 14 s as one vmapped batch, `flexring_batch.build_batch`, split over one XLA CPU
+device per core; 169 s as 7 builds and batches, 664 s before the forces' x/z layout, 1085 s as
+112 single runs; STATS_JSON=FILE also writes the measured spreads to FILE, FLEXRING_REF_OUT=DIR
+writes the files into DIR/flexring and DIR/flexring_holdout instead, to compare; COMPARE_RUN0=1
+then runs each file's command on its own and reports run 0's largest difference from it)
 """
 
 from __future__ import annotations
@@ -140,9 +144,9 @@ def same_trace(speed: float, load: float, t_seg: float) -> str:
             f"run k: the samples from {LEAD_IN_S:g} s on of `{command(speed, load)}`, "
             f"t_s shifted by -{LEAD_IN_S:g} s and x_m measured from there, its start (the steady-rolling static "
             f"shape, the axle height carrying the load) solved with the rim and belt turned forward by "
-            f"theta = k/{N_PHASE} x 2 pi/{SEGMENTS} rad (run 0 is that command's run as it is; runs 1..{N_PHASE - 1} "
-            f"are the same build with the start of static_solve(..., theta=), data/make_flexring_reference.py's "
-            f"phase_runs), so the cleat meets the belt k/{N_PHASE} of a segment passing "
+            f"theta = k/{N_PHASE} x 2 pi/{SEGMENTS} rad (run 0 is that command's run, to rounding; all runs of the "
+            f"set are one batch of one build with the starts of static_solve(..., theta=), "
+            f"data/make_flexring_reference.py's phase_runs), so the cleat meets the belt k/{N_PHASE} of a segment passing "
             f"(2 pi r_belt / {SEGMENTS} / V = {1e3 * t_seg:.4g} ms) later")
 
 
