@@ -16,7 +16,7 @@ fixed axle, the default 9.5 x 19 mm cleat, 10 km/h, 5778 N, through the model in
 Wall times on shared cores are noisy: the load average before and after and the CPU time
 of this process come with them. `measure()` returns a dict; as a script it prints it as JSON:
 
-    .venv/bin/python benchmarks/flexring_bench.py [--batch 64] [--duration 0.5] [--cpu-devices 2]
+    .venv/bin/python benchmarks/flexring_bench.py [--batch 64] [--duration 0.5] [--cpu-devices 2] [--one-thread]
 """
 
 from __future__ import annotations
@@ -113,12 +113,20 @@ def main() -> dict:
     ap.add_argument("--duration", type=float, default=0.5)
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--cpu-devices", type=int, default=None, help="XLA CPU devices (default: JAX's, one)")
+    ap.add_argument("--one-thread", action="store_true",
+                    help="XLA's CPU pool of one thread, as `jaxtyre simulate` runs (jaxtyre/cpu.py)")
     a = ap.parse_args()
     if a.cpu_devices:
         import jax
 
         jax.config.update("jax_num_cpu_devices", a.cpu_devices)  # before the backend starts
+    one = False
+    if a.one_thread:
+        from jaxtyre.cpu import one_thread
+
+        one = one_thread()
     res = measure(a.batch, a.duration, a.repeats)
+    res["one_thread_client"] = one
     print(json.dumps(res))
     return res
 

@@ -41,7 +41,8 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
 - **CLI cache**: `jaxtyre simulate` twice with `JAXTYRE_CACHE_DIR` a fresh temp folder.
 - **demo** (`demo_wall_s`): `make -s demo` in a subprocess, wall time (the install already done).
 - **flexible ring** (`flexring_rtf`, `flexring_batch_rtf`): one 100-segment cleat pass through
-  `jt.build`, and a batch of 64 per member (`benchmarks/flexring_bench.measure`).
+  `jt.build` on a one-thread XLA pool (as `jaxtyre simulate` runs one, `jaxtyre/cpu.py`), and a
+  batch of 64 per member split over one XLA CPU device per core (`benchmarks/flexring_bench.measure`).
 - **profile** (`--skip-profile` to drop): per member-step cost of an RHS-only scan (the
   stages' RHS calls and nothing else), the same RKC2 steps through `diffrax.diffeqsolve` with
   `SaveAt(ts)`, the full `built.run` (the fixed-step driver), and the fit's loss evaluator,
@@ -731,6 +732,7 @@ def main():
     ap.add_argument("--skip-float32", action="store_true", help="skip the float32 comparison")
     ap.add_argument("--skip-flexring", action="store_true", help="skip the flexible ring real-time factor")
     ap.add_argument("--pin-one-core", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--one-thread", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--skip-all-cores", action="store_true",
                     help="skip the extra throughput run with one XLA device per core (a subprocess)")
     ap.add_argument("--pops", type=int, nargs="+", default=list(SCALING_POPS), help=argparse.SUPPRESS)
@@ -740,8 +742,14 @@ def main():
         if a.pin_one_core:  # before JAX starts its thread pools (threads inherit the affinity)
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         _set_devices(a.cpu_devices)
+        one = False
+        if a.one_thread:  # the CLI's single run: XLA's CPU pool of one thread (jaxtyre/cpu.py)
+            from jaxtyre.cpu import one_thread
+
+            one = one_thread()
         res = {"scaling": worker_scaling, "fit": worker_fit, "profile": worker_profile,
                "flexring": worker_flexring}[a.worker](a)
+        res["one_thread_client"] = one
         print(json.dumps(res))
         return res
 
@@ -929,9 +937,10 @@ def main():
     # ---- flexible ring ---------------------------------------------------------------------
     flex = None
     if not a.skip_flexring:
-        # JAX's default CPU client (one device), and one XLA CPU device per core, over which the batch splits
-        # its simulations (flexring_batch.split_solve); each worker measures the single run and the batch
-        flex = run_worker("flexring", [], env_extra={"OPENBLAS_NUM_THREADS": "1"})  # the static starts: flexring_bench
+        # one device on a one-thread XLA pool (`jaxtyre simulate`'s single run, jaxtyre/cpu.py), and one XLA
+        # CPU device per core, over which the batch splits its simulations (flexring_batch.split_run); each
+        # worker measures the single run and the batch
+        flex = run_worker("flexring", ["--one-thread"], env_extra={"OPENBLAS_NUM_THREADS": "1"})
         n_split = len(jax.devices("cpu"))  # as this run chose them (one per core unless --cpu-devices)
         flex_split = flex if n_split == 1 else run_worker("flexring", ["--cpu-devices", str(n_split)],
                                                           env_extra={"OPENBLAS_NUM_THREADS": "1"})
@@ -940,9 +949,9 @@ def main():
         # the headline is the production path: the batch split over this run's devices, as `fit` uses them
         flex["flexring_batch_rtf"] = flex_split["flexring_batch_rtf"]
         print(f"flexring cleat pass, 0.5 s, 100 segments: rtf {flex['flexring_rtf']:.3f} ({flex['us_per_step']:.1f} us "
-              f"per step, compile {flex['compile_s']:.1f} s; {flex_split['flexring_rtf']:.3f} with {n_split} CPU "
-              f"devices); batch of {flex['batch']} ({flex['batch_composition']['members']}): "
-              f"{flex['one_device_batch_rtf']:.4f} per member on one device, {flex_split['flexring_batch_rtf']:.4f} "
+              f"per step, one XLA thread, compile {flex['compile_s']:.1f} s; {flex_split['flexring_rtf']:.3f} with "
+              f"{n_split} CPU devices and threads); batch of {flex['batch']} ({flex['batch_composition']['members']}): "
+              f"{flex['one_device_batch_rtf']:.4f} per member on one device and thread, {flex_split['flexring_batch_rtf']:.4f} "
               f"split over {flex_split['batch_devices']} (compile {flex_split['batch_compile_s']:.1f} s)", flush=True)
 
     # ---- scaling ---------------------------------------------------------------------------

@@ -579,6 +579,10 @@ def main(argv=None) -> int:
             from .distributed import initialize
 
             initialize(a.coordinator, a.num_processes, a.process_id)
+        if a.command == "simulate" and argv is None:  # the process's entry point, not an in-process call
+            from .cpu import one_thread
+
+            one_thread()  # one run: latency-bound, one XLA thread (jaxtyre/cpu.py says why)
         _enable_compilation_cache()
         return _run(COMMANDS[a.command][2], a)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
