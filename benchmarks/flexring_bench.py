@@ -9,7 +9,9 @@ fixed axle, the default 9.5 x 19 mm cleat, 10 km/h, 5778 N, through the model in
 - `flexring_batch_rtf`: a batch of `batch` members (`build_batch`: speeds and loads on a grid,
   10 .. 40 km/h x 4000 .. 5778 N, each member's own static start; one common step), wall
   time / (`batch` x `duration`): per member and simulated second, best of `repeats` after the
-  compiling first call. The batch's simulations are split over the process's JAX devices
+  first call (`build_batch` compiles the simulations while it solves the starts: `batch_build_s`
+  holds both, `batch_compile_s` what the first call took beyond a run). The batch's simulations
+  are split over the process's JAX devices
   (`--cpu-devices N` makes N XLA CPU devices; JAX's default CPU client has one; `make bench`
   measures both ways).
 

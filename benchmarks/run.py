@@ -952,7 +952,8 @@ def main():
               f"per step, one XLA thread, compile {flex['compile_s']:.1f} s; {flex_split['flexring_rtf']:.3f} with "
               f"{n_split} CPU devices and threads); batch of {flex['batch']} ({flex['batch_composition']['members']}): "
               f"{flex['one_device_batch_rtf']:.4f} per member on one device and thread, {flex_split['flexring_batch_rtf']:.4f} "
-              f"split over {flex_split['batch_devices']} (compile {flex_split['batch_compile_s']:.1f} s)", flush=True)
+              f"split over {flex_split['batch_devices']} (build_batch {flex_split['batch_build_s']:.1f} s: the starts, "
+              f"the simulations compiling meanwhile)", flush=True)
 
     # ---- scaling ---------------------------------------------------------------------------
     scaling = None

@@ -182,9 +182,6 @@ def phase_runs(tests):
     b = build(scenario(*slow))
     t1 = time.perf_counter()
     p = b.params
-    lo, hi = b.speed_range_kmh
-    if max(s for s, _ in tests) > hi:
-        raise RuntimeError(f"the {slow[0]:g} km/h build's road serves up to {hi:g} km/h only")
     members = [(s, l, k) for s, l in tests for k in range(N_PHASE)]
     fb = build_batch(b, speeds_kmh=[m[0] for m in members], loads=[m[1] for m in members],
                      thetas=[m[2] / N_PHASE * p.dphi for m in members])
@@ -212,7 +209,9 @@ def phase_runs(tests):
             info = fb.members[i]
             starts.append({"theta_rad": info["theta_rad"], "deflection_m": info["deflection_m"],
                            "z_axle_m": float(q0[i, -3])})
-        summary = {"ok": True, "features": trace_features(runs[0]), **b.model.summary(b),
+        # what the header needs of run 0: the discretisation and step (the batch's, every test's), its static facts
+        summary = {"features": trace_features(runs[0]), "segments": p.n_seg, "blocks_per_segment": p.n_blocks,
+                   "solver": {"dt_s": fb.dt}, "params": b.model.summary(b)["params"],
                    "static": {"deflection_m": starts[0]["deflection_m"],
                               "contact_length_m": contact_length(p, b.road, fb.start.q0[j * N_PHASE])}}
         out[(speed, load)] = (runs, summary, starts)

@@ -1,18 +1,19 @@
 r"""The XLA CPU client's thread pool for a single simulation: one thread.
 
-A single simulation (one scenario, not a vmapped population) is a loop of a few hundred
-tiny XLA kernels a step, bound by their latency. JAX's CPU client runs them on a pool of one
-thread per core, and XLA's thunk executor hands independent kernels to the other threads;
-on the 2-core machine this project is measured on, every second process then ran at half
-speed (bimodal from process to process: the rigid ring cleat run 15 or 31 ms, the flexible
-ring's real-time factor 0.30 or 0.53, both threads busy throughout), while a client with one
-thread ran every process at the fast figure (14 ms, 0.28-0.29; `docs/performance.md`).
+A single simulation (one scenario, not a vmapped population) is a loop of about a hundred
+tiny XLA kernels a step (the flexible ring's 83), bound by their latency. JAX's CPU client
+runs them on a pool of one thread per core, and both pool threads take part in a single run
+(both busy throughout, measured in `/proc/self/task`); on the 2-core machine this project is
+measured on, every second process then ran at half speed (bimodal from process to process:
+the rigid ring's cleat run 15 or 31 ms, the flexible ring's real-time factor 0.30 or 0.50-0.69),
+while a client with one thread ran every process at the fast figure (14 ms, 0.27-0.29;
+`docs/flexring_batch.md`, round four).
 
 JAX sizes that pool from the process's CPU affinity when its backend starts, and offers no
 option for it, so `one_thread()` narrows the affinity to one core while the backend starts
-and then gives every thread of the process its previous affinity back. Populations want the
-opposite (one XLA CPU device per core, `fit.default_cpu_devices`), so only the command line's
-single-run commands call it, and only as the process's entry point.
+and then gives every thread of the process the caller's affinity from before. Populations
+want the opposite (one XLA CPU device per core, `fit.default_cpu_devices`), so only
+`jaxtyre simulate` calls it, and only as the process's entry point.
 """
 
 from __future__ import annotations
@@ -42,9 +43,14 @@ def one_thread() -> bool:
     try:
         jax.devices()  # the backend starts here, its pool sized by the affinity
     finally:
-        for tid in os.listdir("/proc/self/task"):
+        os.sched_setaffinity(0, before)  # this thread first, whatever the others do
+        try:
+            tids = os.listdir("/proc/self/task")
+        except OSError:
+            tids = []
+        for tid in tids:  # the threads started meanwhile (the pool's) inherited the one core
             try:
                 os.sched_setaffinity(int(tid), before)
-            except OSError:  # a thread that has ended meanwhile
+            except (OSError, ValueError):  # a thread that has ended meanwhile
                 pass
     return True

@@ -71,6 +71,35 @@ def test_members_equal_their_single_runs(built, batch):
     _same(b(), fb.member(tr, 1), "member 1 = the 4000 N build's run")
 
 
+def test_a_batch_at_its_own_step_is_the_build_at_that_step(built):
+    """A batch at half the build's step (its own simulator, compiled on its first call, not the one
+    compiled meanwhile) gives the run of a build with that `dt`."""
+    fb = build_batch(built, loads=[5778.0], dt=built.dt / 2)
+    assert fb.dt == built.dt / 2 and fb.steps == 2 * round(DUR / built.dt)
+    b = jt.build(jt.Scenario(model="flexring", segments=SEG, duration=DUR, t_obstacle=DUR, speed_kmh=30.0,
+                             dt=built.dt / 2))
+    _same(b(), fb.member(fb(), 0), "the batch at dt/2")
+
+
+def test_settled_start_is_the_traced_start(built):
+    """The batch's build-time start (`settled_start`) equals the traced one (`steady_start`) from a
+    static solve at another load and belt phase."""
+    import equinox as eqx
+    import jax
+
+    from jaxtyre.models.flexring_model import settled_start, steady_start
+    from jaxtyre.models.flexring_static import static_solve
+
+    p, V = built.params, built.scenario.speed
+    rig = eqx.tree_at(lambda r: r.load, built.rig, 5000.0)
+    q, _ = static_solve(p, built.road, 5000.0, x_r=float(rig.x_start), spin=V / p.r_belt, theta=0.4 * p.dphi)
+    q0, qd0, ok, _ = settled_start(p, built.road, rig, q)
+    t0, td0, tok = jax.jit(steady_start)(p, built.road, rig, q)
+    assert ok and bool(tok)
+    np.testing.assert_allclose(np.asarray(q0), np.asarray(t0), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(qd0), np.asarray(td0), rtol=0, atol=1e-12)
+
+
 def test_a_batch_over_speeds_is_its_members(built):
     fb = build_batch(built, speeds_kmh=[30.0, 40.0])
     tr = fb()
@@ -133,7 +162,7 @@ print(json.dumps({"devices": fb.devices, "ok": bool(np.all(np.asarray(tr.ok))),
 
 
 def test_batch_split_over_two_devices():
-    """With 2 XLA CPU devices the simulations are split over both (the starts run on one): twin
+    """With 2 XLA CPU devices the simulations are split over both (the starts solved at build time): twin
     members on the two devices give bitwise the same traces, and each starts carrying its own load
     (the one-device batch is checked against single runs above)."""
     import json
@@ -146,7 +175,7 @@ def test_batch_split_over_two_devices():
     try:
         out = subprocess.run([sys.executable, "-c", _SPLIT], capture_output=True, text=True, timeout=600, env=env)
     except subprocess.TimeoutExpired:
-        pytest.fail("the batch split over 2 CPU devices did not finish in 600 s (the hang split_solve avoids?)")
+        pytest.fail("the batch split over 2 CPU devices did not finish in 600 s (a hang of the split?)")
     assert out.returncode == 0, out.stderr[-2000:]
     r = json.loads(out.stdout.strip().splitlines()[-1])
     assert r["devices"] == 2 and r["shards"] == 2 and r["ok"] and r["twins"], r

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Any, Optional, Sequence
 
 import equinox as eqx
@@ -205,23 +205,29 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     # `dt` says otherwise) compile on another thread while the members' starts are solved: XLA's
     # compiler and the Newton iterations keep two cores busy; compiling populates `run`'s cache
     guess, devs = split_run(b.solver.run, b.solver.ts, b.road, (p_ax, r_ax), n)
-    spec = jax.ShapeDtypeStruct((n, b.solver.run.n_coords), jnp.asarray(b.extra.q0).dtype)
-    pool = ThreadPoolExecutor(1)
-    compiling = pool.submit(lambda: guess.lower(p_st, r_st, spec, spec).compile())
-    pool.shutdown(wait=False)
+    compiling = None
+    if dt is None or dt == b.dt:
+        spec = jax.ShapeDtypeStruct((n, b.solver.run.n_coords), jnp.asarray(b.extra.q0).dtype)
+        pool = ThreadPoolExecutor(1)
+        compiling = pool.submit(lambda: guess.lower(p_st, r_st, spec, spec).compile())
+        pool.shutdown(wait=False)
     # each member's start and stable step: the build's compiled Newton loop, once per member
     # (build time, not the hot path; vmapping it would only compile it again)
     q0, qd0, conv, info, limits = [], [], [], [], []
-    for p, r, th in zip(ps, rigs, ths):
-        spin = float(r.speed) / float(p.r_belt)
-        q, inf = static_solve(p, b.road, float(r.load), x_r=float(r.x_start), spin=spin, z_road=float(r.z_road0),
-                              theta=th)
-        q, qd, ok, (_, J) = settled_start(p, b.road, r, q)
-        q0.append(q)
-        qd0.append(qd)
-        conv.append(ok)
-        info.append(inf)
-        limits.append(longest_step(p, b.road, q, stiffness_from(p, J, spin))[0])
+    try:
+        for p, r, th in zip(ps, rigs, ths):
+            spin = float(r.speed) / float(p.r_belt)
+            q, inf = static_solve(p, b.road, float(r.load), x_r=float(r.x_start), spin=spin,
+                                  z_road=float(r.z_road0), theta=th)
+            q, qd, ok, (_, J) = settled_start(p, b.road, r, q)
+            q0.append(q)
+            qd0.append(qd)
+            conv.append(ok)
+            info.append(inf)
+            limits.append(longest_step(p, b.road, q, stiffness_from(p, J, spin))[0])
+    finally:  # the compilation ends before this returns or raises (no thread outlives the call)
+        if compiling is not None:
+            wait([compiling])
     q0, qd0 = jnp.stack(q0), jnp.stack(qd0)
     own = [stable_step(float(lim), scn.sample_rate) for lim in limits]
     if dt is None:
@@ -231,10 +237,11 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
         i = bad[0]
         raise ValueError(f"dt = {dt:g} s is more than velocity Verlet survives for member {i} (its stability "
                          f"limit is {limits[i]:.3g} s)")
-    compiling.result()  # raises what compiling raised
     if dt == b.dt:
+        if compiling is not None:
+            compiling.result()  # raises what compiling raised
         sim, run = b.solver.run, guess
-    else:
+    else:  # a shorter step than the build's (the compilation above is not used)
         sim = make_flex_simulator(b.params, b.rig, scn.duration, scn.sample_rate, dt, return_states=True)
         run, devs = split_run(sim, b.solver.ts, b.road, (p_ax, r_ax), n)
     start = FlexStart(q0, qd0)

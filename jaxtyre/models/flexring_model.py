@@ -70,7 +70,7 @@ class FlexStart(eqx.Module):
 def _guess(p, rig, guess):
     """The start's unknowns y = (X flat, z_r) from `guess` (a solved state), translated to the rig's
     start position; its rim angle (0 from a build; `static_solve(theta=)` turns the belt)."""
-    from .flexring import RIM_THETA, RIM_X
+    from .flexring import RIM_THETA
     from .flexring_static import unknowns
 
     n = 2 * p.n_seg
@@ -84,7 +84,7 @@ _guess_jit = jax.jit(_guess)
 
 def _traced_start(p, road, rig, guess):
     """Steady-rolling start for traced parameters and rig (see the module docstring)."""
-    from .flexring_static import _newton_parts, _pack, newton_loop
+    from .flexring_static import _pack, newton_loop, static_residual
 
     n = 2 * p.n_seg
     spin = rig.speed / p.r_belt
@@ -95,10 +95,11 @@ def _traced_start(p, road, rig, guess):
     # iterate until the residual is below NEWTON_TIGHT of the load (from the build's shape at
     # the build's parameters: one or two steps); never differentiated (stop_gradient)
     load_ = sg(rig.load)
-    y, _, _, _, _ = newton_loop(sg(p), sg(road), sg(y), sg(x_r), load_, sg(spin), theta,
+    y, _, _, _, J = newton_loop(sg(p), sg(road), sg(y), sg(x_r), load_, sg(spin), theta,
                                 NEWTON_TIGHT * jnp.maximum(load_, 1.0), NEWTON_ITERS)
     y = sg(y)
-    r, J = _newton_parts(p, road, y, x_r, rig.load, spin, theta)
+    # the loop's Jacobian is the one at y (held constant); the residual again, to carry dr/dtheta
+    r = static_residual(p, road, y, x_r, rig.load, spin, theta)
     y = y - jnp.linalg.solve(sg(J), r)  # value unchanged at convergence; carries dy/dtheta
     converged = jnp.max(jnp.abs(sg(r))) < NEWTON_TOL * jnp.maximum(sg(rig.load), 1.0) * 10.0
     q0 = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
@@ -196,11 +197,12 @@ class FlexRingModel(AbstractTyreModel):
         """`STEP_SAFETY` of the velocity Verlet limit at the static state on `rig`, dividing the
         output interval (`build` takes it from its own static solve; this repeats that solve)."""
         from ..flexring_sim import stable_step
-        from .flexring_static import longest_step, static_solve
+        from .flexring_static import longest_step, static_solve, stiffness_from
 
-        q0, _ = static_solve(params, road, float(rig.load), x_r=float(rig.x_start),
-                             spin=float(rig.speed) / params.r_belt, z_road=float(rig.z_road0))
-        limit, _ = longest_step(params, road, q0)
+        spin = float(rig.speed) / params.r_belt
+        q0, _, J = static_solve(params, road, float(rig.load), x_r=float(rig.x_start), spin=spin,
+                                z_road=float(rig.z_road0), with_jacobian=True)
+        limit, _ = longest_step(params, road, q0, stiffness_from(params, J, spin))
         return stable_step(limit, scn.sample_rate) if scn.dt is None else float(scn.dt)
 
     def rig_at(self, b: Built, speed):

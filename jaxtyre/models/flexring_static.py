@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .flexring import RIM_THETA, RIM_X, RIM_Z, G, circle, masses, n_coords, strains, tyre_forces
+from .flexring import RIM_THETA, RIM_X, RIM_Z, G, circle, n_coords, strains, tyre_forces
 from .flexring_params import FlexRingParams
 
 MAX_NEWTON = 80
@@ -30,26 +30,26 @@ def _pack(p: FlexRingParams, X, x_r, z_r, theta=0.0):
     return q.at[RIM_X].set(x_r).at[RIM_Z].set(z_r).at[RIM_THETA].set(theta)
 
 
+def static_residual(p: FlexRingParams, road, y, x_r, load, spin, theta=0.0):
+    """Residual (N) of the static equations in the unknowns y = (X flat, z_r): the nodes' forces
+    less their steady-rolling inertia and weight, and the rim's vertical force less `load`."""
+    n = 2 * p.n_seg
+    ps = p.replace(mu0=0.0, ct_block=0.0)  # frictionless: the blocks' tangential force is zero
+    q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
+    Q = conservative_forces(ps, road, q)
+    X = y[:n].reshape(p.n_seg, 2)
+    # steady rolling: the material flows along the stationary shape, X_i(t) = S(phi_i - spin t),
+    # so its acceleration is spin^2 S'' (zero in the flat patch, centripetal elsewhere)
+    accel = spin**2 * (jnp.roll(X, -1, axis=0) - 2.0 * X + jnp.roll(X, 1, axis=0)) / p.dphi**2
+    f = Q[:n].reshape(p.n_seg, 2) - p.m_node * accel
+    f = f.at[:, 1].add(-p.m_node * G)
+    return jnp.concatenate([f.reshape(-1), jnp.atleast_1d(Q[RIM_Z] - load)])
+
+
 @jax.jit
 def _newton_parts(p: FlexRingParams, road, y, x_r, load, spin, theta=0.0):
-    """Residual and Jacobian of the static equations in the unknowns y = (X flat, z_r)."""
-    n = 2 * p.n_seg
-
-    ps = p.replace(mu0=0.0, ct_block=0.0)  # frictionless: the blocks' tangential force is zero
-
-    def residual(y):
-        q = _pack(p, y[:n].reshape(p.n_seg, 2), x_r, y[n], theta)
-        Q = conservative_forces(ps, road, q)
-        X = y[:n].reshape(p.n_seg, 2)
-        c = jnp.stack([x_r, y[n]])
-        # steady rolling: the material flows along the stationary shape, X_i(t) = S(phi_i - spin t),
-        # so its acceleration is spin^2 S'' (zero in the flat patch, centripetal elsewhere)
-        accel = spin**2 * (jnp.roll(X, -1, axis=0) - 2.0 * X + jnp.roll(X, 1, axis=0)) / p.dphi**2
-        f = Q[:n].reshape(p.n_seg, 2) - p.m_node * accel
-        f = f.at[:, 1].add(-p.m_node * G)
-        return jnp.concatenate([f.reshape(-1), jnp.atleast_1d(Q[RIM_Z] - load)])
-
-    return banded_jacobian(residual, y, p.n_seg)
+    """Residual and Jacobian of the static equations (`static_residual`) at y = (X flat, z_r)."""
+    return banded_jacobian(lambda u: static_residual(p, road, u, x_r, load, spin, theta), y, p.n_seg)
 
 
 #: node reach of the static equations: node i's forces depend on nodes i-2 .. i+2 (bending couples a
@@ -120,7 +120,7 @@ def newton_loop(p: FlexRingParams, road, y0, x_r, load, spin, theta, tol, max_st
         y, it, _, _, _, _ = c
         r, J = _newton_parts(p, road, y, x_r, load, spin, theta)
         res = jnp.max(jnp.abs(r))
-        done = (res < tol) | (it >= max_steps)
+        done = ~(res >= tol) | (it >= max_steps)  # NaN stops it too
         step = jnp.linalg.solve(J, -r)
         scale = jnp.minimum(1.0, 2e-3 / jnp.maximum(jnp.max(jnp.abs(step)), 1e-30))
         return jnp.where(done, y, y + scale * step), it + jnp.where(done, 0, 1), res, r, J, done
@@ -162,8 +162,8 @@ def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: f
     segments at another phase against the road (a whole segment, `p.dphi`, is the same shape).
     Newton's method (`newton_loop`, compiled, one call) from the circle at the guessed
     deflection until the residual is below 1e-6 of the load, at most `MAX_NEWTON` evaluations.
-`with_jacobian=True` returns `(q, info, J)`, J the static equations' Jacobian at `q`
-(`stiffness_from` turns it into the nodes' stiffness).
+    `with_jacobian=True` returns `(q, info, J)`, J the static equations' Jacobian at `q`
+    (`stiffness_from` turns it into the nodes' stiffness).
 
     Raises ValueError when Newton's method does not converge (residual above 1e-6 of the load).
     """
@@ -176,7 +176,7 @@ def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: f
     res_norm = float(res)
     if not res_norm < 1e-6 * max(load, 1.0):
         raise ValueError(f"flexring static solve at load = {load:g} N did not converge "
-                         f"(residual {res_norm:.3g} N after {MAX_NEWTON} Newton steps)")
+                         f"(residual {res_norm:.3g} N after {MAX_NEWTON} Newton evaluations)")
     q = state_of(p, y, f(x_r), f(theta))
     info = {"iterations": int(it), "residual_N": res_norm, "deflection_m": float(z_road + p.r_free - y[n])}
     return (q, info, np.asarray(J)) if with_jacobian else (q, info)
