@@ -19,7 +19,7 @@ import numpy as np
 from .constants import G
 from .flexring_sim import RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
 from .models.flexring import ContactRoad, DrumContactRoad
-from .models.flexring_static import contact_length, longest_step, static_solve, stiffness_from
+from .models.flexring_static import contact_length, static_and_step
 from .models.flexring_tyres import flexring_tyre
 from .scenario import (MAX_STEPS, Scenario, _positive, build_road, check_common, check_samples, load_tyre,
                        trace_columns, trace_features)
@@ -70,8 +70,7 @@ def build_flex(scn: Scenario):
     else:
         rig = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
         static_load = scn.load
-    q0, info, J = static_solve(p, road, static_load, x_r=x_start, spin=spin, z_road=z_start, with_jacobian=True)
-    limit, omega = longest_step(p, road, q0, stiffness_from(p, J, spin))
+    q0, info, limit, omega = static_and_step(p, road, static_load, x_start, spin, z_start)
     auto = stable_step(limit, scn.sample_rate)
     if scn.dt is None:
         dt = auto

@@ -197,12 +197,10 @@ class FlexRingModel(AbstractTyreModel):
         """`STEP_SAFETY` of the velocity Verlet limit at the static state on `rig`, dividing the
         output interval (`build` takes it from its own static solve; this repeats that solve)."""
         from ..flexring_sim import stable_step
-        from .flexring_static import longest_step, static_solve, stiffness_from
+        from .flexring_static import static_and_step
 
-        spin = float(rig.speed) / params.r_belt
-        q0, _, J = static_solve(params, road, float(rig.load), x_r=float(rig.x_start), spin=spin,
-                                z_road=float(rig.z_road0), with_jacobian=True)
-        limit, _ = longest_step(params, road, q0, stiffness_from(params, J, spin))
+        _, _, limit, _ = static_and_step(params, road, float(rig.load), float(rig.x_start),
+                                         float(rig.speed) / params.r_belt, float(rig.z_road0))
         return stable_step(limit, scn.sample_rate) if scn.dt is None else float(scn.dt)
 
     def rig_at(self, b: Built, speed):

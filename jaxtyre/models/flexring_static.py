@@ -182,6 +182,14 @@ def static_solve(p: FlexRingParams, road, load: float, x_r: float = 0.0, spin: f
     return (q, info, np.asarray(J)) if with_jacobian else (q, info)
 
 
+def static_and_step(p: FlexRingParams, road, load: float, x_r: float, spin: float, z_road: float = 0.0):
+    """`(q, info, limit, omega)`: `static_solve` on the rig and `longest_step` there, its
+    stiffness from the solve's own Jacobian (`stiffness_from`): what a build needs."""
+    q, info, J = static_solve(p, road, load, x_r=x_r, spin=spin, z_road=z_road, with_jacobian=True)
+    limit, omega = longest_step(p, road, q, stiffness_from(p, J, spin))
+    return q, info, limit, omega
+
+
 def stiffness_from(p: FlexRingParams, J, spin: float) -> np.ndarray:
     r"""The nodes' stiffness $K = -\partial Q/\partial X$ (N/m, interleaved x, z) from the static
     equations' Jacobian `J` (`newton_loop`) at `spin` (rad/s).
