@@ -37,7 +37,7 @@ import numpy as np
 
 from .models.flexring import (
     BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, from_soa, gravity_mask, masses, n_coords,
-    nodes, potential, strains, to_soa, tyre_forces_soa,
+    WindowTips, nodes, potential, strains, to_soa, tyre_forces_window, window_tips,
 )
 from .models.flexring_params import FlexRingParams
 from .simulate import MAX_FORCE, Trace, sample_times
@@ -82,7 +82,7 @@ class FlexState(NamedTuple):
     q: jnp.ndarray
     qd: jnp.ndarray
     a: jnp.ndarray
-    x_tip: jnp.ndarray
+    x_tip: WindowTips  # the contact window's block tips and its start
     Q: jnp.ndarray  # the tyre's generalised forces at q
     f_road: jnp.ndarray  # N, sum of the block normal forces at q
     work: jnp.ndarray  # J, work done on the tyre by the prescribed axle motion
@@ -163,12 +163,12 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
         q0s, qd0s = to_soa(p, q0), to_soa(p, qd0)
 
         def accel(q, qd, x_tip):
-            f = tyre_forces_soa(p, road, q, qd, x_tip, h)
+            f = tyre_forces_window(p, road, q, qd, x_tip, h)
             # external_forces reads only the rim and body coordinates, which to_soa leaves in place
             total = f.Q + to_soa(p, external_forces(p, rig_, q, qd, q0s))
             return free * total / M, f
 
-        x_tip0 = strains(p, road, q0).x_tip
+        x_tip0 = window_tips(p, q0[RIM_THETA], strains(p, road, q0).x_tip)
         a0, f0 = accel(q0s, qd0s, x_tip0)
 
         def step(s: FlexState, _):

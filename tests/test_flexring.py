@@ -84,6 +84,68 @@ def test_forces_at_every_window_position_relabelled(cleat):
     assert any(s0 + w > p.n_seg for s0 in starts) and any(s0 + w <= p.n_seg for s0 in starts)
 
 
+def test_window_tips_carry_the_table_forward(cleat):
+    """The integrator carries the contact window's block tips alone (`tyre_forces_window`): along
+    the cleat pass (the window moving on a segment now and then, then the same states backwards,
+    so that it moves back), its forces and tips equal those computed with the full tip table."""
+    _, _, b = cleat
+    p, road = b["params"], b["road"]
+    states = np.asarray(b["states"])
+    w = fr.window_segments(p)
+    i0 = int(np.argmax(states[:, fr.RIM_X] > 0.0))
+    seq = list(range(i0 - 60, i0 + 90, 2)) + list(range(i0 + 90, i0, -2))
+    rng = np.random.default_rng(5)
+    f_tab, f_win = jax.jit(fr.tyre_forces_soa), jax.jit(fr.tyre_forces_window)
+    q0 = jnp.asarray(states[seq[0]])
+    table = fr.strains(p, road, q0).x_tip
+    carried = fr.window_tips(p, q0[fr.RIM_THETA], table)
+    starts, touching = [int(carried.start)], 0
+    for i in seq:
+        q = fr.to_soa(p, jnp.asarray(states[i]))
+        qd = jnp.asarray(0.1 * rng.standard_normal(q.shape))
+        a = f_tab(p, road, q, qd, table, 5e-5)
+        c = f_win(p, road, q, qd, carried, 5e-5)
+        assert float(jnp.max(jnp.abs(a.Q - c.Q))) <= 1e-12 * float(jnp.max(jnp.abs(a.Q)))
+        np.testing.assert_allclose(np.asarray(c.x_tip.tips), np.asarray(fr._window_of(a.x_tip, c.x_tip.start, w)),
+                                   rtol=0, atol=1e-14)  # m: rounding (the two compile apart)
+        table, carried = a.x_tip, c.x_tip
+        starts.append(int(carried.start))
+        touching += int(jnp.sum(c.f_n > 0.0) > 0)
+    shifts = set(np.diff(starts).tolist())
+    assert {1, -1} <= shifts and touching > 10, (shifts, touching)
+
+
+def test_shifted_window_rows():
+    """`_shift_window`: the rows a window from start s holds, as the window from s + d sees them
+    (cyclic in the N segments); rows new to it take the fill's."""
+    n, w, nb = 50, 18, 3
+    for s0 in (0, 5, 40, 49):
+        old = np.arange(w * nb, dtype=float).reshape(w, nb) + 1.0
+        seg_of = {(s0 + j) % n: old[j] for j in range(w)}
+        fill = -np.ones((w, nb))
+        for d in (-w - 3, -w, -3, -1, 0, 1, 2, w - 1, w, w + 7, n - 1, -(n - 1)):
+            got = np.asarray(fr._shift_window(jnp.asarray(old), jnp.asarray(d), n, jnp.asarray(fill)))
+            want = np.stack([seg_of.get((s0 + d + j) % n, fill[j]) for j in range(w)])
+            np.testing.assert_array_equal(got, want, err_msg=f"start {s0}, shift {d}")
+
+
+def test_window_slices_fold_back_exactly():
+    """`_fold_back` is the inverse of `_window_of` (along either axis, a window of w + 1 entries as
+    the forces use, at every start, wrapped ones included): the entries at their cyclic places,
+    zeros elsewhere."""
+    n, m = 50, 19
+    rows = np.arange(3 * n, dtype=float).reshape(3, n) + 1.0
+    for s0 in range(n):
+        idx = (s0 + np.arange(m)) % n
+        win = np.asarray(fr._window_of(jnp.asarray(rows), s0, m, axis=1))
+        np.testing.assert_array_equal(win, rows[:, idx])
+        back = np.asarray(fr._fold_back(jnp.asarray(win), s0, n, axis=1))
+        want = np.zeros_like(rows)
+        want[:, idx] = rows[:, idx]
+        np.testing.assert_array_equal(back, want)
+        np.testing.assert_array_equal(np.asarray(fr._fold_back(jnp.asarray(win.T), s0, n)), want.T)
+
+
 def test_banded_jacobians_equal_the_dense_ones(cleat):
     """The static equations' Jacobian and the damping matrix from the coloured tangents
     (`flexring_static.banded_jacobian`) equal `jax.jacfwd`'s, with the cleat in the contact, at

@@ -9,7 +9,7 @@ mass height $z_s$ (quarter car only). Node $i$ is attached to the rim at the mat
 $\alpha_i = \varphi_i - \theta$, $\varphi_i = i\,\Delta\varphi$ counterclockwise from $+x$
 in the $x$-$z$ plane, unit vectors $e_r = (\cos\alpha, \sin\alpha)$, $e_t = (-\sin\alpha, \cos\alpha)$.
 The interface (`tyre_forces`, `strains`, the static solve) takes $q$ with the nodes
-interleaved, $(x_1, z_1, x_2, \dots)$; the integrator and `tyre_forces_soa` take it as
+interleaved, $(x_1, z_1, x_2, \dots)$; `tyre_forces_soa` and `tyre_forces_window` (the integrator's) take it as
 $(x_1 \dots x_N, z_1 \dots z_N, x_r, z_r, \theta, z_s)$ (`to_soa`, `from_soa`).
 
 ## Strains $g(q)$ and forces
@@ -250,7 +250,7 @@ def friction(p: FlexRingParams, f_n, x_b, v_b, x_old, dt):
 
 class Forces(NamedTuple):
     Q: jnp.ndarray  # generalised forces of the tyre on every coordinate (N, N m)
-    x_tip: jnp.ndarray  # (N, n_b) new block tip positions (m)
+    x_tip: jnp.ndarray  # (N, n_b) new block tip positions (m); `tyre_forces_window`: the window's (`WindowTips`)
     f_n: jnp.ndarray  # (S, n_b) normal forces of the window's blocks (N)
     f_t: jnp.ndarray  # (S, n_b) their tangential forces (N)
 
@@ -286,7 +286,9 @@ def _road_and_slope(road: ContactRoad, x, x_rim=0.0):
     sidx = (x - road.x0) / road.dx
     i = jnp.clip(jnp.floor(sidx), 0, n - 2).astype(jnp.int32)
     t = jnp.clip(sidx - i, 0.0, 1.0)
-    z0, z1 = road.z[i], road.z[i + 1]
+    # one gather of both ends; XLA hoists the (n - 1, 2) table out of the time loop (seen in the compiled step)
+    pair = jnp.stack([road.z[:-1], road.z[1:]], axis=-1)[i]
+    z0, z1 = pair[..., 0], pair[..., 1]
     inside = (sidx >= 0.0) & (sidx <= n - 1)
     if not isinstance(road, DrumContactRoad):
         return (1.0 - t) * z0 + t * z1, jnp.where(inside, (z1 - z0) / road.dx, 0.0)
@@ -317,43 +319,35 @@ def tyre_forces(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) ->
     return f._replace(Q=from_soa(p, f.Q))
 
 
-def _window_of(a, start, w: int):
-    """`a[(start + j) mod N]` for j < `w` along the first axis (a dynamic slice of `a` with its first `w` rows appended)."""
-    return jax.lax.dynamic_slice_in_dim(jnp.concatenate([a, a[:w]], axis=0), start, w, axis=0)
+def _window_of(a, start, m: int, axis: int = 0):
+    """`a[(start + j) mod N]` for j < `m` along `axis` (N = the axis's length, m <= N): a dynamic slice
+    of `a` with its first `m` entries along the axis appended (exact)."""
+    head = jax.lax.slice_in_dim(a, 0, m, axis=axis)
+    return jax.lax.dynamic_slice_in_dim(jnp.concatenate([a, head], axis=axis), start, m, axis=axis)
 
 
-def _fold_back(v, start, n: int):
-    """The length-`n` cyclic vector that holds `v` (length w) at `(start + j) mod n` and 0 elsewhere (exact)."""
-    w = v.shape[0]
-    pad = jax.lax.dynamic_update_slice_in_dim(jnp.zeros((n + w,), v.dtype), v, start, axis=0)
-    return pad[:n] + jnp.concatenate([pad[n:], jnp.zeros((n - w,), v.dtype)])
+def _fold_back(v, start, n: int, axis: int = 0):
+    """The inverse of `_window_of`: length `n` along `axis`, holding `v`'s entry j (m <= n of them) at
+    `(start + j) mod n` and 0 elsewhere (exact). A dynamic slice of `v` padded and repeated, which XLA
+    fuses into its consumers, where a dynamic update would be a kernel of its own (a scatter under vmap)."""
+    m = v.shape[axis]
+    shape = list(v.shape)
+    shape[axis] = n - m
+    vp = jnp.concatenate([v, jnp.zeros(shape, v.dtype)], axis=axis)
+    return jax.lax.dynamic_slice_in_dim(jnp.concatenate([vp, vp], axis=axis), n - start, n, axis=axis)
 
 
-def _write_window(table, v, start):
-    """`table` (N, ...) with rows `(start + j) mod N` replaced by `v[j]` (exact selects)."""
-    n, w = table.shape[0], v.shape[0]
-    t2 = jax.lax.dynamic_update_slice_in_dim(jnp.concatenate([table, table[:w]], axis=0), v.astype(table.dtype),
-                                             start, axis=0)
-    wrapped = (jnp.arange(w) < start + w - n).reshape((w,) + (1,) * (table.ndim - 1))
-    return jnp.concatenate([jnp.where(wrapped, t2[n:], t2[:w]), t2[w:n]], axis=0)
+def _in_window(start, m: int, n: int):
+    """(n,) bool: index i lies in the cyclic window of `m` from `start`."""
+    return jnp.mod(jnp.arange(n) - start, n) < m
 
 
-def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
-    r"""Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
+def _forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, old_tips, dt):
+    """`tyre_forces_soa`'s body: `old_tips(start, tips_unsheared)` gives the window's old block tips (w, n_b).
 
-    `q`, `qdot` and the returned `Q` in the `to_soa` layout (all $x$, all $z$, then the rim);
-    `x_tip_old`: block tip positions of every block, shape (N, n_b); only the window's blocks
-    (`window`) are updated. $J^\top\sigma$ and $\dot g = J\dot q$ are written out by hand
-    (`tyre_forces_autodiff`, by automatic differentiation of `strains`, is the reference the
-    tests compare with), as one array per coordinate (x and z apart), so that XLA fuses long
-    chains of whole-vector arithmetic; the unit vectors of the sidewalls are the fixed ones of
-    the material angles $\varphi_i$ turned by $-\theta$ (two trigonometric calls a step), the
-    bending angles come from `fastmath.atan2`, and the window is one contiguous (cyclic)
-    slice. Each of these is worth measuring again before it is undone: together they make a
-    batch of 64 three times faster than the interleaved, gathered form (`docs/flexring_batch.md`).
-    """
+    Returns (Q, the window's new tips (w, n_b), f_n, f_t, the window's start)."""
     N = p.n_seg
-    w = window_segments(p)
+    w = window_segments(p)  # w + 1 <= N: N >= MIN_SEGMENTS (50) gives w = 18 .. 121
     x, z, xd, zd = q[:N], q[N: 2 * N], qdot[:N], qdot[N: 2 * N]
     xr, zr, th = q[RIM_X], q[RIM_Z], q[RIM_THETA]
     xrd, zrd, thd = qdot[RIM_X], qdot[RIM_Z], qdot[RIM_THETA]
@@ -370,30 +364,34 @@ def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt
     su = sidewall_radial_force(p, u) + p.c_r * ud
     sv = p.k_t * v + p.c_t * vd
     fsx, fsz = su * cr - sv * sr, su * sr + sv * cr  # J^T sigma on X
-    ct_c = -jnp.stack([jnp.sum(fsx), jnp.sum(fsz)])
-    ct_th = jnp.sum(-su * v + sv * (u + p.r_belt))
-    # segments s_i = X_{i+1} - X_i: extension and bending
-    xn, zn = jnp.roll(x, -1), jnp.roll(z, -1)
-    sx, sz = xn - x, zn - z
-    sxd, szd = jnp.roll(xd, -1) - xd, jnp.roll(zd, -1) - zd
+    rim = jnp.sum(jnp.stack([fsx, fsz, -su * v + sv * (u + p.r_belt)]), axis=1)  # on x_r, z_r (negated), theta
+    # segments s_i = X_{i+1} - X_i: extension and bending; the next and previous nodes in one shift each
+    Y = jnp.stack([x, z, xd, zd])
+    (xn, zn, xdn, zdn), (xp, zp, xdp, zdp) = jnp.roll(Y, -1, axis=1), jnp.roll(Y, 1, axis=1)
+    sx, sz, sxd, szd = xn - x, zn - z, xdn - xd, zdn - zd
     l2 = sx * sx + sz * sz
-    l = jnp.sqrt(l2)
-    shx, shz = sx / l, sz / l
-    sl = p.tension0 + p.k_ext * (l - p.seg_length) + p.c_ext * (shx * sxd + shz * szd)
-    pbx, pbz = -sz / l2, sx / l2  # d(direction angle)/ds
-    spx, spz = jnp.roll(sx, 1), jnp.roll(sz, 1)
+    il = 1.0 / jnp.sqrt(l2)  # one reciprocal: XLA gives each division of an array with several consumers a kernel
+    il2 = il * il
+    shx, shz = sx * il, sz * il
+    sl = p.tension0 + p.k_ext * (l2 * il - p.seg_length) + p.c_ext * (shx * sxd + shz * szd)
+    pbx, pbz = -sz * il2, sx * il2  # d(direction angle)/ds
+    spx, spz, spxd, spzd = x - xp, z - zp, xd - xdp, zd - zdp  # segment i - 1
     psi = atan2(spx * sz - spz * sx, spx * sx + spz * sz)
     bd = pbx * sxd + pbz * szd
-    sb = p.k_bend * (psi - p.dphi) + p.c_bend * (bd - jnp.roll(bd, 1))
+    bdp = (spx * spzd - spz * spxd) / (spx * spx + spz * spz)
+    sb = p.k_bend * (psi - p.dphi) + p.c_bend * (bd - bdp)
     sbb = sb - jnp.roll(sb, -1)
-    ctsx, ctsz = sl * shx + sbb * pbx, sl * shz + sbb * pbz
+    cts = jnp.stack([sl * shx + sbb * pbx, sl * shz + sbb * pbz])  # on segment i: -(node i), +(node i + 1)
     # pressure: d(area)/dX_i = (z_{i+1} - z_{i-1}, x_{i-1} - x_{i+1}) / 2
-    ctx = fsx - p.q_press * 0.5 * (zn - jnp.roll(z, 1))
-    ctz = fsz - p.q_press * 0.5 * (jnp.roll(x, 1) - xn)
-    # tread blocks of the window's segments (start .. start + w - 1, cyclic)
+    ct = jnp.stack([fsx - p.q_press * 0.5 * (zn - zp), fsz - p.q_press * 0.5 * (xp - xn)])
+    ct = ct + jnp.roll(cts, 1, axis=1) - cts
+    # tread blocks of the window's segments (start .. start + w - 1, cyclic): its w + 1 nodes
     start = window_start(p, th)
-    ax, az, axd, azd, Sx, Sz, Sxd, Szd, L, Shx, Shz = (
-        _window_of(a, start, w) for a in (x, z, xd, zd, sx, sz, sxd, szd, l, shx, shz))
+    W = _window_of(Y, start, w + 1, axis=1)
+    ax, az, axd, azd = W[:, :-1]
+    Sx, Sz, Sxd, Szd = W[:, 1:] - W[:, :-1]
+    L = jnp.sqrt(Sx * Sx + Sz * Sz)
+    Shx, Shz = Sx / L, Sz / L
     nx, nz = Sz / L, -Sx / L  # outward normal (s_z, -s_x) / l
     shsd = Shx * Sxd + Shz * Szd
     ndx, ndz = (Szd - nx * shsd) / L, (-Sxd - nz * shsd) / L
@@ -409,7 +407,7 @@ def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt
     else:
         deltad = slope * txd - tzd
     f_n = block_normal_force(p, delta, deltad)
-    x_tip, f_t = friction(p, f_n, tx, txd, _window_of(x_tip_old, start, w), dt)
+    x_tip, f_t = friction(p, f_n, tx, txd, old_tips(start, tx), dt)
     cx, cz = f_n * slope - f_t, -f_n  # sigma_delta (z', -1) + sigma_x (1, 0)
     sum_x, sum_z = jnp.sum(cx, axis=1), jnp.sum(cz, axis=1)
     yx, yz = p.h_tread * sum_x, p.h_tread * sum_z
@@ -417,11 +415,85 @@ def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt
     # (dn/ds)^T y = (R^T y - s_hat (n . y)) / l, R^T y = (-y_z, y_x)
     add_sx = jnp.sum(lam * cx, axis=1) + (-yz - Shx * ny) / L
     add_sz = jnp.sum(lam * cz, axis=1) + (yx - Shz * ny) / L
-    ctsx, ctsz = ctsx + _fold_back(add_sx, start, N), ctsz + _fold_back(add_sz, start, N)
-    ctx, ctz = ctx + _fold_back(sum_x, start, N), ctz + _fold_back(sum_z, start, N)
-    ctx, ctz = ctx + jnp.roll(ctsx, 1) - ctsx, ctz + jnp.roll(ctsz, 1) - ctsz
-    ct = jnp.concatenate([ctx, ctz, ct_c, jnp.stack([ct_th, jnp.zeros((), ct_th.dtype)])])
-    return Forces(-ct, _write_window(x_tip_old, x_tip, start), f_n, f_t)
+    # on the window's node k: the blocks of segment k, and its segment terms -(segment k) + (segment k - 1)
+    zero = jnp.zeros((2, 1), q.dtype)
+    add = jnp.stack([add_sx, add_sz])
+    win = (jnp.concatenate([jnp.stack([sum_x, sum_z]) - add, zero], axis=1)
+           + jnp.concatenate([zero, add], axis=1))
+    ct = ct + _fold_back(win, start, N, axis=1)
+    ctr = jnp.concatenate([-rim[:2], jnp.stack([rim[2], jnp.zeros((), q.dtype)])])
+    return -jnp.concatenate([ct.reshape(-1), ctr]), x_tip, f_n, f_t, start
+
+
+def tyre_forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, x_tip_old, dt) -> Forces:
+    r"""Generalised forces $Q = -J^\top\sigma$ of the belt, sidewalls and contact; no gravity.
+
+    `q`, `qdot` and the returned `Q` in the `to_soa` layout (all $x$, all $z$, then the rim);
+    `x_tip_old`: block tip positions of every block, shape (N, n_b); only the window's blocks
+    (`window`) are updated. $J^\top\sigma$ and $\dot g = J\dot q$ are written out by hand
+    (`tyre_forces_autodiff`, by automatic differentiation of `strains`, is the reference the
+    tests compare with) on whole x and z vectors, so that XLA fuses long chains of
+    whole-vector arithmetic; the unit vectors of the sidewalls are the fixed ones of
+    the material angles $\varphi_i$ turned by $-\theta$ (two trigonometric calls a step), the
+    bending angles come from `fastmath.atan2`.
+
+    Written for few XLA kernels a step (a single run is bound by their number, not by its
+    arithmetic): the node coordinates and velocities are shifted together, as one (4, N)
+    array, once each way; the previous segment's quantities are recomputed from the previous
+    node rather than shifted; the window is one dynamic slice of that array ($w + 1$ nodes),
+    its segments recomputed from them; the contact's forces on the window's nodes are summed in
+    the window and folded back once, by a dynamic slice (`_fold_back`), as are the new block
+    tips here (the integrator carries the window's tips alone: `tyre_forces_window`). Each of
+    these is worth measuring again before it is undone (`docs/flexring_batch.md`).
+    """
+    w = window_segments(p)
+    Q, tips, f_n, f_t, start = _forces_soa(p, road, q, qdot, lambda start, _: _window_of(x_tip_old, start, w), dt)
+    table = jnp.where(_in_window(start, w, p.n_seg)[:, None], _fold_back(tips, start, p.n_seg).astype(x_tip_old.dtype),
+                      x_tip_old)
+    return Forces(Q, table, f_n, f_t)
+
+
+class WindowTips(NamedTuple):
+    """The block tips of the contact window alone: what the integrator carries (`tyre_forces_window`)."""
+
+    tips: jnp.ndarray  # (w, n_b) m, tips of the window's blocks, row j = segment (start + j) mod N
+    start: jnp.ndarray  # int32 (`window_start`'s), the window's first segment
+
+
+def window_tips(p: FlexRingParams, theta, table) -> WindowTips:
+    """The window at rim angle `theta` (rad) of a full tip table (N, n_b)."""
+    start = window_start(p, theta)
+    return WindowTips(_window_of(table, start, window_segments(p)), start)
+
+
+def _shift_window(tips, d, n: int, fill):
+    """Rows of `tips` (a window from some start s) as the window from s + `d` (cyclic, mod `n`) sees them;
+    rows new to the window get `fill`'s."""
+    w = tips.shape[0]
+    d = jnp.mod(d + n // 2, n) - n // 2  # the signed shift
+    pad = jnp.zeros_like(tips)
+    shifted = jax.lax.dynamic_slice_in_dim(jnp.concatenate([pad, tips, pad], axis=0), w + d, w, axis=0)
+    j = jnp.arange(w) + d
+    return jnp.where(((j >= 0) & (j < w))[:, None], shifted, fill)
+
+
+def tyre_forces_window(p: FlexRingParams, road: ContactRoad, q, qdot, old: WindowTips, dt) -> Forces:
+    r"""`tyre_forces_soa` with the block tips of the contact window only (`WindowTips`, in and out).
+
+    The window moves with the rim (at most a segment a step at any stable step); a segment that
+    enters it has its blocks' old tips at their unsheared positions, where the full table would
+    hold the tips they had when they last left it (a turn before, or a few steps before if the
+    window stepped back). Both give the same forces
+    unless a block touches the road as it enters the window ($\pm 60$ degrees from the bottom,
+    far outside any contact patch): a block out of contact has its tip at the unsheared position
+    whatever its old one (`friction`). Carrying (w, n_b) tips instead of the (N, n_b) table
+    spares the integrator the table's write, which XLA would compute over the whole table (a
+    scatter under vmap).
+    """
+    Q, tips, f_n, f_t, start = _forces_soa(p, road, q, qdot,
+                                           lambda start, fill: _shift_window(old.tips, start - old.start, p.n_seg, fill),
+                                           dt)
+    return Forces(Q, WindowTips(tips.astype(old.tips.dtype), start.astype(old.start.dtype)), f_n, f_t)  # the scan's carry
 
 
 def potential(p: FlexRingParams, road: ContactRoad, q):
