@@ -40,7 +40,7 @@ Adding a model = one module under `models/` and one entry in `MODELS` below.
 from __future__ import annotations
 
 import abc
-from typing import Any, Callable, Optional
+from typing import Any, Callable
 
 import equinox as eqx
 import jax.numpy as jnp

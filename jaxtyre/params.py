@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
-import jax.numpy as jnp
 
 #: The contract's names, in the order of the seed paper (the ten couplings first).
 COUPLING_NAMES = (

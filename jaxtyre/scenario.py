@@ -14,7 +14,6 @@ import os
 import time
 from typing import Optional
 
-import diffrax
 import jax
 import numpy as np
 
@@ -22,8 +21,8 @@ from . import road as roads
 from .models.rigid_ring import MODELS, Couplings
 from .paramfile import RATIO_NAMES, apply_overrides, load_params_file
 from .params import PARAM_NAMES, QuarterCarParams, TyreParams
-from .rigs import RIG_NAMES, make_rig
-from .simulate import DEFAULT_SAMPLE_RATE, Solver, make_simulator
+from .rigs import RIG_NAMES
+from .simulate import DEFAULT_SAMPLE_RATE, Solver
 from .io.tir import is_tir, tyre_from_tir
 from .tyres import TYRE_NAMES, quarter_car, tyre
 

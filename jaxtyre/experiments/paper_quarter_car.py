@@ -44,7 +44,6 @@ import numpy as np
 
 from ..features import impact_interval
 from ..models.rigid_ring_ratios import RATIO_NAMES
-from ..params import COUPLING_NAMES
 from ..scenario import Scenario, build, check_step, trace_columns
 from . import paper_fit
 
