@@ -43,8 +43,8 @@ def test_hand_written_forces_equal_autodiff(cleat):
     q = jnp.asarray(b["states"][i])
     qd = jax.random.normal(jax.random.PRNGKey(1), q.shape)
     tips = fr.strains(p, road, q).x_tip + 1e-4 * jax.random.normal(jax.random.PRNGKey(2), (p.n_seg, p.n_blocks))
-    a = fr.tyre_forces(p, road, q, qd, tips, 5e-5)
-    ref = fr.tyre_forces_autodiff(p, road, q, qd, tips, 5e-5)
+    a = jax.jit(fr.tyre_forces)(p, road, q, qd, tips, 5e-5)
+    ref = jax.jit(fr.tyre_forces_autodiff)(p, road, q, qd, tips, 5e-5)
     scale = float(jnp.max(jnp.abs(ref.Q)))
     assert float(jnp.max(jnp.abs(a.Q - ref.Q))) < 1e-9 * scale
     np.testing.assert_allclose(np.asarray(a.x_tip), np.asarray(ref.x_tip), atol=1e-12)
@@ -173,12 +173,17 @@ def test_banded_jacobians_equal_the_dense_ones(cleat):
     node = np.arange(n) // 2
     d = np.abs(node[:, None] - node[None, :])
     far = np.minimum(d, p.n_seg - d) > st.BAND
+    # the references compiled once (op by op, jacfwd's 200 tangents took 80 s on a slow machine)
+    parts = jax.jit(lambda y, *a: st._newton_parts(p, road, y, *a))
+    dense_of = jax.jit(lambda y, *a: jax.jacfwd(lambda u: st._newton_parts(p, road, u, *a)[0])(y))
+    damping_of = jax.jit(lambda q, tips: -jax.jacfwd(
+        lambda v: fr.tyre_forces(ps, road, q, jnp.zeros_like(q).at[:n].set(v), tips, 1.0).Q[:n])(jnp.zeros(n)))
     for q in map(jnp.asarray, wraps):
         spin = 8.0  # rad/s
         args = (q[fr.RIM_X], 5000.0, spin, q[fr.RIM_THETA])
         y = st.unknowns(p, q)
-        _, J = st._newton_parts(p, road, y, *args)
-        dense = jax.jacfwd(lambda u: st._newton_parts(p, road, u, *args)[0])(y)
+        _, J = parts(y, *args)
+        dense = dense_of(y, *args)
         scale = float(jnp.max(jnp.abs(dense)))
         assert float(jnp.max(jnp.abs(J - dense))) < 1e-13 * scale
         assert float(jnp.max(jnp.abs(dense[:n, :n][far]))) == 0.0  # the band holds
@@ -187,8 +192,7 @@ def test_banded_jacobians_equal_the_dense_ones(cleat):
         np.testing.assert_allclose(st.stiffness_from(p, np.asarray(J), spin), K, rtol=0, atol=1e-12 * np.max(np.abs(K)))
         tips = fr.strains(p, road, q).x_tip
         C = st._damping(p, road, q)
-        Cd = -jax.jacfwd(lambda v: fr.tyre_forces(ps, road, q, jnp.zeros_like(q).at[:n].set(v), tips, 1.0).Q[:n])(
-            jnp.zeros(n))
+        Cd = damping_of(q, tips)
         assert float(jnp.max(jnp.abs(Cd))) > 0.0
         assert float(jnp.max(jnp.abs(C - Cd))) < 1e-13 * float(jnp.max(jnp.abs(Cd)))
         assert float(jnp.sum(fr.strains(p, road, q).delta > 0)) > 10  # blocks in contact
