@@ -250,7 +250,7 @@ def friction(p: FlexRingParams, f_n, x_b, v_b, x_old, dt):
 
 class Forces(NamedTuple):
     Q: jnp.ndarray  # generalised forces of the tyre on every coordinate (N, N m)
-    x_tip: jnp.ndarray  # (N, n_b) new block tip positions (m); `tyre_forces_window`: the window's (`WindowTips`)
+    x_tip: jnp.ndarray | WindowTips  # (N, n_b) new block tip positions (m); `tyre_forces_window`: the window's (`WindowTips`)
     f_n: jnp.ndarray  # (S, n_b) normal forces of the window's blocks (N)
     f_t: jnp.ndarray  # (S, n_b) their tangential forces (N)
 
