@@ -2,18 +2,36 @@ r"""Time integration of the flexible ring on the fixed-axle and quarter-car rigs
 
 The flexible ring is not integrated with diffrax: its friction is an implicit update
 once per step (seed 002 Eq. 2), which a Runge-Kutta stage structure would evaluate at
-stage times that are not steps. The scheme is velocity Verlet (kick-drift-kick, one
-force evaluation per step, second order and symplectic for the conservative forces),
-the dampers evaluated with the half-step velocity, and the block tips updated
-implicitly after each drift:
+stage times that are not steps. Two schemes, both with one evaluation of the tyre's forces a
+step, second order, and the block tips updated implicitly after each drift (`SCHEMES`):
 
-$$\dot q_{n+\frac12} = \dot q_n + \tfrac{\Delta t}{2} a_n,\quad
-q_{n+1} = q_n + \Delta t\,\dot q_{n+\frac12},\quad
-a_{n+1} = M^{-1} Q(q_{n+1}, \dot q_{n+\frac12}, x^\mathrm{tip}_n),\quad
-\dot q_{n+1} = \dot q_{n+\frac12} + \tfrac{\Delta t}{2} a_{n+1}.$$
+- **`"imex"`** (the default): the belt's extension beyond its prestress (the stiff,
+  4 kHz, belt-wide mode that alone limits an explicit step; `models.flexring_extension`) by
+  the trapezoidal rule, everything else by velocity Verlet: with $a^E$ the explicit forces'
+  acceleration and $a^I$ the extension's,
+
+  $$\dot q^{+} = \dot q_n + \tfrac{h}{2} a^E_n,\quad
+  q_{n+1} = q_n + h\dot q^{+} + \tfrac{h^2}{4}(a^I_0 + a^I_1),\quad
+  \dot q^{-} = \dot q^{+} + \tfrac{h}{2}(a^I_0 + a^I_1),$$
+  $$a^E_{n+1} = M^{-1} Q^E(q_{n+1}, \dot q_n + \tfrac{h}{2}(a^E_n + a^I_0), x^\mathrm{tip}_n),\quad
+  \dot q_{n+1} = \dot q^{-} + \tfrac{h}{2} a^E_{n+1},$$
+
+  $a^I_0 = a^I(q_n, \dot q^{+})$, and $a^I_1 = a^I(q_{n+1}, \dot q^{-})$ linearised once about the
+  explicit guess ($a^I_1 = a^I_0$; one linear solve, `flexring_extension.extension_solve`). The
+  explicit dampers see the half-step velocity of the whole acceleration, as in Verlet (with
+  $\dot q^{-}$ instead, which lags by $\tfrac{h}{2}a^E$, and $a^E$ balances the extension's
+  large forces, the error was of first order: 8 N in Fx at 5e-5 s against Verlet's 1 N).
+  The step is limited by the explicit part's fastest mode (`flexring_static.longest_step`).
+- **`"verlet"`**: velocity Verlet on everything (kick-drift-kick), the dampers evaluated
+  with the half-step velocity:
+
+  $$\dot q_{n+\frac12} = \dot q_n + \tfrac{\Delta t}{2} a_n,\quad
+  q_{n+1} = q_n + \Delta t\,\dot q_{n+\frac12},\quad
+  a_{n+1} = M^{-1} Q(q_{n+1}, \dot q_{n+\frac12}, x^\mathrm{tip}_n),\quad
+  \dot q_{n+1} = \dot q_{n+\frac12} + \tfrac{\Delta t}{2} a_{n+1}.$$
 
 Prescribed coordinates (the rim's $x$, its $z$ on the fixed axle, and its spin on a rig with
-`spin_prescribed`) keep their velocity.
+`spin_prescribed`) keep their velocity; the extension acts on the belt's nodes only.
 The loop is two nested `jax.lax.scan`s (steps within an output sample, samples), compiled
 once per shape.
 
@@ -39,10 +57,12 @@ from .models.flexring import (
     BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, from_soa, gravity_mask, masses, n_coords,
     WindowTips, nodes, potential, strains, to_soa, tyre_forces_window, window_tips,
 )
+from .models.flexring_extension import extension_forces, extension_solve, green
 from .models.flexring_params import FlexRingParams
 from .simulate import MAX_FORCE, Trace, sample_times
 
 STEP_SAFETY = 0.8  # of the longest stable step at the static state (the contact stiffens at the obstacle)
+SCHEMES = ("imex", "verlet")  # the module docstring's; the first is the default
 
 
 class RigSpec(NamedTuple):
@@ -144,11 +164,14 @@ def energy(p: FlexRingParams, rig: RigSpec, road, q, qd, q0):
 
 
 def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample_rate: float, dt: float,
-                        return_states: bool = False):
-    """`run(p, road, q0, qd0) -> (outputs per sample, [states])`, jit-able.
+                        return_states: bool = False, scheme: str = SCHEMES[0]):
+    """`run(p, road, q0, qd0) -> (outputs per sample, [states])`, jit-able; `scheme` one of `SCHEMES`.
 
     `dt` must divide the output interval (it is rounded down to do so).
     """
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme = {scheme!r} must be one of {', '.join(SCHEMES)}")
+    imex = scheme == "imex"
     ts = np.asarray(sample_times(duration, sample_rate))
     interval = float(ts[1] - ts[0])
     k = max(1, int(math.ceil(interval / dt - 1e-9)))
@@ -162,8 +185,11 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
         free = to_soa(p, free_mask(p, rig_))
         q0s, qd0s = to_soa(p, q0), to_soa(p, qd0)
 
-        def accel(q, qd, x_tip):
-            f = tyre_forces_window(p, road, q, qd, x_tip, h)
+        nodes_only = jnp.zeros(4, q0s.dtype)
+        G = green(p, 0.25 * h * h * p.k_ext + 0.5 * h * p.c_ext) if imex else None  # loop-invariant
+
+        def accel(q, qd, x_tip):  # imex: the explicit part
+            f = tyre_forces_window(p, road, q, qd, x_tip, h, extension=not imex)
             # external_forces reads only the rim and body coordinates, which to_soa leaves in place
             total = f.Q + to_soa(p, external_forces(p, rig_, q, qd, q0s))
             return free * total / M, f
@@ -171,11 +197,23 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
         x_tip0 = window_tips(p, q0[RIM_THETA], strains(p, road, q0).x_tip)
         a0, f0 = accel(q0s, qd0s, x_tip0)
 
-        def step(s: FlexState, _):
+        def drift(s: FlexState):
+            """(q_{n+1}, the dampers' velocity, the velocity before the last kick)."""
             qd_h = s.qd + 0.5 * h * s.a
-            q1 = s.q + h * qd_h
+            if not imex:
+                return s.q + h * qd_h, qd_h, qd_h
+            pad = lambda a: jnp.concatenate([a / p.m_node, nodes_only])  # noqa: E731  (forces on the nodes)
+            e0, _ = extension_forces(p, s.q, qd_h)
+            a0 = pad(e0)
+            e1, t = extension_forces(p, s.q + h * qd_h + 0.5 * h * h * a0, qd_h + h * a0)  # at the explicit guess
+            da = pad(extension_solve(p, t, e1 - e0, G))
+            return (s.q + h * qd_h + 0.25 * h * h * (2.0 * a0 + da), qd_h + 0.5 * h * a0,
+                    qd_h + 0.5 * h * (2.0 * a0 + da))
+
+        def step(s: FlexState, _):
+            q1, qd_h, qd_m = drift(s)
             a1, f = accel(q1, qd_h, s.x_tip)
-            qd1 = qd_h + 0.5 * h * a1
+            qd1 = qd_m + 0.5 * h * a1
             # the axle's work on the tyre: the prescribed coordinates move against -Q (trapezoid rule)
             work = s.work - 0.5 * h * jnp.sum((1.0 - free) * qd_h * (s.Q + f.Q))
             return FlexState(q1, qd1, a1, f.x_tip, f.Q, jnp.sum(f.f_n), work), None
@@ -201,6 +239,7 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
 
     run.steps_per_sample = k
     run.dt = h
+    run.scheme = scheme
     run.n_coords = n
     return run
 
@@ -212,7 +251,8 @@ def to_trace(outs: FlexOutput, ts, q0) -> Trace:
 
 
 def stable_step(limit: float, sample_rate: float) -> float:
-    """Longest step (s) below STEP_SAFETY x `limit` (the linear stability limit) that divides the output interval."""
+    """Longest step (s) below STEP_SAFETY x `limit` (the linear stability limit, `longest_step`'s for the
+    scheme) that divides the output interval."""
     interval = 1.0 / sample_rate
     k = max(1, math.ceil(interval / (STEP_SAFETY * limit)))
     return interval / k

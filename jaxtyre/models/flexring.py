@@ -342,8 +342,9 @@ def _in_window(start, m: int, n: int):
     return jnp.mod(jnp.arange(n) - start, n) < m
 
 
-def _forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, old_tips, dt):
+def _forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, old_tips, dt, extension: bool = True):
     """`tyre_forces_soa`'s body: `old_tips(start, tips_unsheared)` gives the window's old block tips (w, n_b).
+    `extension=False` leaves out the extension's excess over the prestress (`flexring_extension`).
 
     Returns (Q, the window's new tips (w, n_b), f_n, f_t, the window's start)."""
     N = p.n_seg
@@ -373,7 +374,9 @@ def _forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, old_tips, dt):
     il = 1.0 / jnp.sqrt(l2)  # one reciprocal: XLA gives each division of an array with several consumers a kernel
     il2 = il * il
     shx, shz = sx * il, sz * il
-    sl = p.tension0 + p.k_ext * (l2 * il - p.seg_length) + p.c_ext * (shx * sxd + shz * szd)
+    sl = p.tension0
+    if extension:
+        sl = sl + p.k_ext * (l2 * il - p.seg_length) + p.c_ext * (shx * sxd + shz * szd)
     pbx, pbz = -sz * il2, sx * il2  # d(direction angle)/ds
     spx, spz, spxd, spzd = x - xp, z - zp, xd - xdp, zd - zdp  # segment i - 1
     psi = atan2(spx * sz - spz * sx, spx * sx + spz * sz)
@@ -477,7 +480,8 @@ def _shift_window(tips, d, n: int, fill):
     return jnp.where(((j >= 0) & (j < w))[:, None], shifted, fill)
 
 
-def tyre_forces_window(p: FlexRingParams, road: ContactRoad, q, qdot, old: WindowTips, dt) -> Forces:
+def tyre_forces_window(p: FlexRingParams, road: ContactRoad, q, qdot, old: WindowTips, dt,
+                       extension: bool = True) -> Forces:
     r"""`tyre_forces_soa` with the block tips of the contact window only (`WindowTips`, in and out).
 
     The window moves with the rim (at most a segment a step at any stable step); a segment that
@@ -488,11 +492,12 @@ def tyre_forces_window(p: FlexRingParams, road: ContactRoad, q, qdot, old: Windo
     far outside any contact patch): a block out of contact has its tip at the unsheared position
     whatever its old one (`friction`). Carrying (w, n_b) tips instead of the (N, n_b) table
     spares the integrator the table's write, which XLA would compute over the whole table (a
-    scatter under vmap).
+    scatter under vmap). `extension=False`: without the extension's excess over the prestress
+    (the `"imex"` scheme integrates it implicitly, `flexring_extension`).
     """
     Q, tips, f_n, f_t, start = _forces_soa(p, road, q, qdot,
                                            lambda start, fill: _shift_window(old.tips, start - old.start, p.n_seg, fill),
-                                           dt)
+                                           dt, extension)
     return Forces(Q, WindowTips(tips.astype(old.tips.dtype), start.astype(old.start.dtype)), f_n, f_t)  # the scan's carry
 
 

@@ -17,7 +17,7 @@ Per member, at build time (not the hot path):
   refined as a single run's traced start refines it (`flexring_model.settled_start`: the
   same iterations with the same compiled Newton loop, so no start is compiled for the batch),
   and its velocities (`rolling_start`);
-- **step**: the stable velocity Verlet step $\Delta t_i$ at that state (`longest_step`, its
+- **step**: the stable step $\Delta t_i$ at that state (`longest_step`, its
   stiffness from the Newton Jacobian, `STEP_SAFETY`, dividing the output interval); the batch integrates every member with the
   common $\Delta t = \min_i \Delta t_i$ (or the scenario's `dt`, checked against every
   member's limit), one static step count for the whole batch. A member whose own step is
@@ -235,7 +235,7 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     bad = [i for i, lim in enumerate(limits) if dt > lim]
     if bad:
         i = bad[0]
-        raise ValueError(f"dt = {dt:g} s is more than velocity Verlet survives for member {i} (its stability "
+        raise ValueError(f"dt = {dt:g} s is more than the integrator survives for member {i} (its stability "
                          f"limit is {limits[i]:.3g} s)")
     if dt == b.dt:
         if compiling is not None:

@@ -2,7 +2,8 @@ r"""The flexible ring behind the model interface.
 
 The physics is in `jaxtyre.models.flexring` (forces), `flexring_static` (static shape,
 stable step), `flexring_params` / `flexring_tyres` (parameters from the tyre data) and
-`jaxtyre.flexring_sim` (velocity Verlet with the implicit friction update).
+`jaxtyre.flexring_sim` (velocity Verlet with the belt's extension by the trapezoidal rule and
+the implicit friction update).
 
 - **Road**: the actual profile, box-averaged over one tread block's footprint (no cams):
   `flexring_scenario.contact_road`.
@@ -15,7 +16,7 @@ stable step), `flexring_params` / `flexring_tyres` (parameters from the tyre dat
   held constant, which gives the implicit-function derivative
   $\partial y^\*/\partial\theta = -J^{-1}\,\partial r/\partial\theta$ exactly at convergence.
   A call whose residual stays above `NEWTON_TOL` of the load returns `ok = False`.
-- **Step**: the longest stable velocity Verlet step at the build's static state
+- **Step**: the longest stable step of the scheme (its explicit part) at the build's static state
   (`longest_step`) times `STEP_SAFETY`, dividing the output interval; `--dt` is checked
   against it. A call with much stiffer parameters may need a shorter one: its trace
   then blows up and says `ok = False`.
@@ -194,7 +195,7 @@ class FlexRingModel(AbstractTyreModel):
         return q0, qd0
 
     def stable_step(self, scn, params, rig, road) -> float:
-        """`STEP_SAFETY` of the velocity Verlet limit at the static state on `rig`, dividing the
+        """`STEP_SAFETY` of the scheme's stability limit at the static state on `rig`, dividing the
         output interval (`build` takes it from its own static solve; this repeats that solve)."""
         from ..flexring_sim import stable_step
         from .flexring_static import static_and_step
@@ -216,7 +217,7 @@ class FlexRingModel(AbstractTyreModel):
         return {"segments": p.n_seg, "blocks_per_segment": p.n_blocks,
                 "static": {"deflection_m": sv.static["deflection_m"], "contact_length_m": sv.contact_length_m,
                            "load_N": float(b.rig.load)},
-                "solver": {"kind": "velocity Verlet + implicit friction", "dt_s": b.dt,
+                "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction", "dt_s": b.dt,
                            "steps": sv.run.steps_per_sample * (len(sv.ts) - 1), "omega_max_rad_s": sv.omega_max,
                            "stability_limit_s": sv.dt_limit, "start": f"steady rolling, traced Newton to {NEWTON_TIGHT:g} of the load"},
                 "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()}}
@@ -260,7 +261,7 @@ class FlexRingModel(AbstractTyreModel):
                             fb["contact_length_m"])
         eff = roads.envelope(fb["profile"], tp.a_e, tp.b_e, tp.c_e, tp.l_s)
         info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs),
-                ("solver", "velocity Verlet + implicit friction"), ("segments", p.n_seg), ("blocks", p.n_blocks))
+                ("solver", "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction"), ("segments", p.n_seg), ("blocks", p.n_blocks))
         return Built(self, scn, p, rig, fb["road"], fb["profile"], eff, FlexStart(fb["q0"], fb["qd0"]),
                      float(sim.dt), 0.0, solver, info)
 

@@ -259,17 +259,28 @@ def _damping(p: FlexRingParams, road, q):
     return -banded_jacobian(fn, jnp.zeros(n, dtype=q.dtype), p.n_seg, rim=False)[1]
 
 
-def longest_step(p: FlexRingParams, road, q, K=None) -> tuple[float, float]:
-    r"""Longest stable velocity Verlet step (s) at `q`, and the fastest natural frequency (rad/s).
+def longest_step(p: FlexRingParams, road, q, K=None, scheme: str = "imex") -> tuple[float, float]:
+    r"""Longest stable step (s) of `scheme` (`flexring_sim.SCHEMES`) at `q`, and the fastest natural
+    frequency (rad/s) of what it integrates explicitly.
 
     Per mode $i$ of the nodes linearised at `q` (contact included): $\omega_i\,\Delta t <
     2(\sqrt{1 + \zeta_i^2} - \zeta_i)$, the limit of the kick-drift-kick scheme with the
     damping force taken at the half-step velocity; $\zeta_i = \phi_i^\top C \phi_i / (2\omega_i)$
-    from the mass-normalised mode shapes. `K`: the nodes' stiffness at `q` when known
+    from the mass-normalised mode shapes. `"imex"`: of the stiffness and damping less the
+    extension's excess over the prestress (`flexring_extension.extension_matrices`), which it
+    integrates by the trapezoidal rule. `K`: the nodes' stiffness at `q` when known
     (`stiffness_from`), else differentiated here.
     """
     K = np.asarray(_stiffness(p, road, q)) if K is None else np.asarray(K)
-    return _step_limit(K, np.asarray(_damping(p, road, q)), float(p.m_node))
+    C = np.asarray(_damping(p, road, q))
+    if scheme == "imex":
+        from .flexring_extension import extension_matrices
+
+        K_ext, C_ext = extension_matrices(p, q)
+        K, C = K - K_ext, C - C_ext
+    elif scheme != "verlet":
+        raise ValueError(f"scheme = {scheme!r} must be imex or verlet")
+    return _step_limit(K, C, float(p.m_node))
 
 
 def _step_limit(K: np.ndarray, C: np.ndarray, m: float) -> tuple[float, float]:
