@@ -198,17 +198,18 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
         a0, f0 = accel(q0s, qd0s, x_tip0)
 
         def drift(s: FlexState):
-            """(q_{n+1}, the dampers' velocity, the velocity before the last kick)."""
+            """(q_{n+1}, the explicit dampers' velocity, the velocity before the last kick); the module docstring."""
             qd_h = s.qd + 0.5 * h * s.a
             if not imex:
                 return s.q + h * qd_h, qd_h, qd_h
-            pad = lambda a: jnp.concatenate([a / p.m_node, nodes_only])  # noqa: E731  (forces on the nodes)
-            e0, _ = extension_forces(p, s.q, qd_h)
-            a0 = pad(e0)
-            e1, t = extension_forces(p, s.q + h * qd_h + 0.5 * h * h * a0, qd_h + h * a0)  # at the explicit guess
-            da = pad(extension_solve(p, t, e1 - e0, G))
-            return (s.q + h * qd_h + 0.25 * h * h * (2.0 * a0 + da), qd_h + 0.5 * h * a0,
-                    qd_h + 0.5 * h * (2.0 * a0 + da))
+            pad = lambda a: jnp.concatenate([a, nodes_only])  # noqa: E731  (on the nodes only)
+            m = p.m_node
+            a0 = extension_forces(p, s.q, qd_h)[0] / m
+            # a^I_1 linearised about the explicit guess a^I_1 = a^I_0 (B from the segments there)
+            e1, t = extension_forces(p, s.q + h * qd_h + 0.5 * h * h * pad(a0), qd_h + h * pad(a0))
+            a1 = a0 + extension_solve(p, t, e1 / m - a0, G)
+            a0, a1 = pad(a0), pad(a1)
+            return s.q + h * qd_h + 0.25 * h * h * (a0 + a1), qd_h + 0.5 * h * a0, qd_h + 0.5 * h * (a0 + a1)
 
         def step(s: FlexState, _):
             q1, qd_h, qd_m = drift(s)

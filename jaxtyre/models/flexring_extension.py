@@ -48,17 +48,18 @@ EXTENSION_ITERATIONS = 1  # corrections of the circulant solve by the belt's act
 
 
 def extension_forces(p: FlexRingParams, q, qd):
-    """The extension's excess over the prestress on the nodes (N, `to_soa` layout: all x, then all z)
-    and the segments' unit vectors `(tx, tz)`. `q`, `qd`: the `to_soa` layout (the rim's ignored)."""
+    """The extension's excess over the prestress on the nodes (2N, `to_soa` layout: all x, then all z)
+    and the segments' unit vectors `t` (2, N). `q`, `qd`: the `to_soa` layout (the rim's ignored).
+
+    Written for few XLA kernels: positions and velocities shifted together, once, as one (4, N) array."""
     N = p.n_seg
-    x, z, xd, zd = q[:N], q[N: 2 * N], qd[:N], qd[N: 2 * N]
-    sx, sz = jnp.roll(x, -1) - x, jnp.roll(z, -1) - z
-    sxd, szd = jnp.roll(xd, -1) - xd, jnp.roll(zd, -1) - zd
-    il = 1.0 / jnp.sqrt(sx * sx + sz * sz)
-    tx, tz = sx * il, sz * il
-    T = p.k_ext * (sx * tx + sz * tz - p.seg_length) + p.c_ext * (tx * sxd + tz * szd)
-    fx, fz = T * tx, T * tz  # on node i (toward i + 1); -f on node i + 1
-    return jnp.concatenate([fx - jnp.roll(fx, 1), fz - jnp.roll(fz, 1)]), (tx, tz)
+    Y = jnp.concatenate([q[: 2 * N].reshape(2, N), qd[: 2 * N].reshape(2, N)])
+    S = jnp.roll(Y, -1, axis=1) - Y  # segment i: s_i and its rate
+    il = 1.0 / jnp.sqrt(S[0] * S[0] + S[1] * S[1])
+    t = S[:2] * il
+    T = p.k_ext * (S[0] * t[0] + S[1] * t[1] - p.seg_length) + p.c_ext * (t[0] * S[2] + t[1] * S[3])
+    f = T * t  # on node i (toward i + 1); -f on node i + 1
+    return (f - jnp.roll(f, 1, axis=1)).reshape(-1), t
 
 
 def green(p: FlexRingParams, alpha):
@@ -75,19 +76,20 @@ def green(p: FlexRingParams, alpha):
 
 
 def extension_solve(p: FlexRingParams, t, r, G, iterations: int = EXTENSION_ITERATIONS):
-    r"""$\delta = (M + \alpha B^\top B)^{-1} M r$ on the nodes (`to_soa`: x then z), `t` the segments'
-    unit vectors that define $B$, `G` = `green(p, alpha)` (module docstring)."""
+    r"""$\delta = (M + \alpha B^\top B)^{-1} M r$ on the nodes (`to_soa`: x then z, 2N), `t` (2, N) the
+    segments' unit vectors that define $B$, `G` = `green(p, alpha)` (module docstring)."""
     N = p.n_seg
-    tx, tz = t
-    rx, rz = r[:N], r[N:]
-    b = tx * (jnp.roll(rx, -1) - rx) + tz * (jnp.roll(rz, -1) - rz)
+    r = r.reshape(2, N)
+    d = jnp.roll(r, -1, axis=1) - r
+    b = t[0] * d[0] + t[1] * d[1]
     y = G @ b
     if iterations:
-        dev = tx * jnp.roll(tx, -1) + tz * jnp.roll(tz, -1) - math.cos(2.0 * math.pi / N)  # t_i . t_{i+1} - c
+        tn = jnp.roll(t, -1, axis=1)
+        dev = t[0] * tn[0] + t[1] * tn[1] - math.cos(2.0 * math.pi / N)  # t_i . t_{i+1} - c
         for _ in range(iterations):
-            y = G @ (b + jnp.roll(dev, 1) * jnp.roll(y, 1) + dev * jnp.roll(y, -1))
-    yx, yz = tx * y, tz * y  # segment i: -t_i y_i on node i, +t_i y_i on node i + 1
-    return jnp.concatenate([rx + yx - jnp.roll(yx, 1), rz + yz - jnp.roll(yz, 1)])
+            y = G @ (b + jnp.roll(dev * y, 1) + dev * jnp.roll(y, -1))
+    yt = t * y  # segment i: -t_i y_i on node i, +t_i y_i on node i + 1
+    return (r + yt - jnp.roll(yt, 1, axis=1)).reshape(-1)
 
 
 def extension_matrices(p: FlexRingParams, q) -> tuple[np.ndarray, np.ndarray]:
