@@ -8,6 +8,12 @@ wheel centre over the cleat at 0.25 s; speeds 10, 20, 40 km/h; loads 4000 and 57
 and load it has not seen). No noise (the seeds compare against FTire simulations, not
 measurements).
 
+**Integrator.** The committed files were written with velocity Verlet at 5e-5 s (`flexring_sim`'s
+`"verlet"` scheme, the only one then). Since 2026-12-24 `jaxtyre simulate` and this script use the
+`"imex"` scheme at 1.25e-4 s, whose cleat traces differ from Verlet's by a few newtons
+(`docs/results/flexring_schemes.md`); the files are kept as they were, the fits of the docs were
+made to them.
+
 **Settled lead-in.** Like a rig, the files record the tyre after it has settled on the
 flat road. The flexible ring starts from its frictionless, undamped steady-rolling shape
 with unsheared tread blocks and the spin V / r_belt; once rolling, the dampers and the

@@ -104,7 +104,6 @@ def simulate_flex(scn: Scenario):
     tr = to_trace(outs, ts, b["q0"])
     cols = trace_columns(tr, scn.rig)
     b["states"] = np.asarray(states)
-    b["energy"] = np.asarray(outs.energy)
     b["compiled"] = compiled
     p = b["params"]
     summary = {

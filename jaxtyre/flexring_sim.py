@@ -149,7 +149,7 @@ class FlexOutput(NamedTuple):
     z_body: jnp.ndarray
     az_body: jnp.ndarray
     x_rim: jnp.ndarray
-    energy: jnp.ndarray  # J, mechanical energy less the axle's work (constant when undamped, frictionless)
+    energy: jnp.ndarray  # J, mechanical energy less the axle's work (constant when undamped, frictionless); NaN unless asked for
 
 
 def energy(p: FlexRingParams, rig: RigSpec, road, q, qd, q0):
@@ -164,10 +164,13 @@ def energy(p: FlexRingParams, rig: RigSpec, road, q, qd, q0):
 
 
 def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample_rate: float, dt: float,
-                        return_states: bool = False, scheme: str = SCHEMES[0]):
+                        return_states: bool = False, scheme: str = SCHEMES[0], with_energy: bool = False):
     """`run(p, road, q0, qd0) -> (outputs per sample, [states])`, jit-able; `scheme` one of `SCHEMES`.
 
-    `dt` must divide the output interval (it is rounded down to do so).
+    `dt` must divide the output interval (it is rounded down to do so). `with_energy`: fill
+    `FlexOutput.energy` (else NaN): the energy of every segment and block at every sample and the
+    axle's work at every step, 25 more XLA kernels a sample and 5 more a step (79 instead of 74;
+    the model interface's solve never computed it: XLA dropped what its `Trace` does not return).
     """
     if scheme not in SCHEMES:
         raise ValueError(f"scheme = {scheme!r} must be one of {', '.join(SCHEMES)}")
@@ -225,13 +228,14 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
             out = FlexOutput(
                 Fx=s.Q[RIM_X], Fz=s.Q[RIM_Z], Fz_road=s.f_road,
                 z_rim=s.q[RIM_Z], az_rim=s.a[RIM_Z], z_body=s.q[BODY_Z], az_body=s.a[BODY_Z],
-                x_rim=s.q[RIM_X], energy=energy(p, rig_, road, q, from_soa(p, s.qd), q0) - s.work,
+                x_rim=s.q[RIM_X],
+                energy=energy(p, rig_, road, q, from_soa(p, s.qd), q0) - s.work if with_energy else jnp.full((), jnp.nan, q.dtype),
             )
             return s, (out, q) if return_states else (out, None)
 
         s0 = FlexState(q0s, qd0s, a0, f0.x_tip, f0.Q, jnp.sum(f0.f_n), jnp.zeros(()))
         out0 = FlexOutput(f0.Q[RIM_X], f0.Q[RIM_Z], jnp.sum(f0.f_n), q0[RIM_Z], a0[RIM_Z], q0[BODY_Z], a0[BODY_Z],
-                          q0[RIM_X], energy(p, rig_, road, q0, qd0, q0))
+                          q0[RIM_X], energy(p, rig_, road, q0, qd0, q0) if with_energy else jnp.full((), jnp.nan, q0.dtype))
         _, (outs, qs) = jax.lax.scan(sample, s0, None, length=len(ts) - 1)
         outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([jnp.atleast_1d(a), b]), out0, outs)
         if return_states:

@@ -287,7 +287,7 @@ def test_energy_is_conserved_undamped_frictionless(cleat):
     p = b["params"].undamped(friction=False)
     drift = []
     for factor in (1.0, 0.25):
-        sim = make_flex_simulator(p, b["rig"], 0.5, 2000.0, b["sim"].dt * factor)
+        sim = make_flex_simulator(p, b["rig"], 0.5, 2000.0, b["sim"].dt * factor, with_energy=True)
         outs, _ = jax.jit(sim)(p, b["road"], b["q0"], b["qd0"])
         e = np.asarray(outs.energy)
         fz = np.asarray(outs.Fz)

@@ -27,7 +27,7 @@ from jaxtyre.models import flexring_extension as fe
 from jaxtyre.models.flexring_static import longest_step
 from jaxtyre.scenario import Scenario
 
-DURATION = 0.12  # s: the lead-in and the cleat's impact (its peak Fz at 0.0745 s)
+DURATION = 0.1  # s: the lead-in and the cleat's impact (its peak Fz at 0.0745 s)
 
 
 @pytest.fixture(scope="module")
@@ -81,9 +81,12 @@ def test_forces_and_matrices_are_the_derivatives_of_the_extension(cleat):
         return fr.strains(p, road, q.at[:n].set(x)).l
 
     energy = lambda x: 0.5 * p.k_ext * jnp.sum((lengths(x) - p.seg_length) ** 2)  # noqa: E731
-    l_dot = jax.jvp(lengths, (q[:n],), (qd[:n],))[1]
-    _, vjp = jax.vjp(lengths, q[:n])
-    want = -jax.grad(energy)(q[:n]) - vjp(p.c_ext * l_dot)[0]  # interleaved nodes
+    @jax.jit
+    def reference(x, v):
+        l_dot = jax.jvp(lengths, (x,), (v,))[1]
+        return -jax.grad(energy)(x) - jax.vjp(lengths, x)[1](p.c_ext * l_dot)[0]  # interleaved nodes
+
+    want = reference(q[:n], qd[:n])
     got, _ = fe.extension_forces(p, fr.to_soa(p, q), fr.to_soa(p, qd))
     got = fr.from_soa(p, jnp.concatenate([got, jnp.zeros(4)]))[:n]
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=0, atol=1e-9 * float(jnp.max(jnp.abs(want))))
@@ -94,8 +97,10 @@ def test_forces_and_matrices_are_the_derivatives_of_the_extension(cleat):
 
     K, C = fe.extension_matrices(p, q)  # at rest (moving, the damper's force turns with the segments too)
     rest = jnp.zeros(n)
-    np.testing.assert_allclose(K, -np.asarray(jax.jacfwd(forces, 0)(q[:n], rest)), rtol=0, atol=1e-9 * float(p.k_ext))
-    np.testing.assert_allclose(C, -np.asarray(jax.jacfwd(forces, 1)(q[:n], rest)), rtol=0, atol=1e-9 * float(p.c_ext))
+    jac = jax.jit(jax.jacfwd(forces, (0, 1)))
+    dK, dC = (np.asarray(a) for a in jac(q[:n], rest))
+    np.testing.assert_allclose(K, -dK, rtol=0, atol=1e-9 * float(p.k_ext))
+    np.testing.assert_allclose(C, -dC, rtol=0, atol=1e-9 * float(p.c_ext))
 
 
 def _run(b, dt, scheme):
