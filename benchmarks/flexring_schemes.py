@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 
@@ -54,10 +55,11 @@ def main() -> None:
                      "d_min_Fx_N": float(fx.min() - fx_ref.min())})
     beyond = []
     for factor in (1.0, 1.1, 1.25):
-        h = factor * limit["imex"]
-        _, fx, fz = run("imex", h, rate=1.0 / h)
+        # one step a sample: a whole number of samples over the duration, the interval at most the step
+        n = math.ceil(dur / (factor * limit["imex"]))
+        h, fx, fz = run("imex", dur / n, rate=n / dur)
         bad = np.nonzero(~np.isfinite(fz) | (np.abs(fz) > 1e5))[0]
-        beyond.append({"factor": factor, "dt_s": h, "finite": bool(bad.size == 0),
+        beyond.append({"factor": h / limit["imex"], "dt_s": h, "finite": bool(bad.size == 0),
                        "blew_up_at_s": float(bad[0] * h) if bad.size else None})
     rec = {"scenario": {"tyre": "frey_ps2", "segments": 100, "blocks": 5, "rig": "fixed-axle", "road": "cleat",
                         "speed_kmh": 10.0, "load_N": 5778.0, "duration_s": dur, "sample_rate_hz": 2000.0},
@@ -77,9 +79,9 @@ def main() -> None:
             r["scheme"], " (default)" if r["default"] else "", r["dt_s"], r["max_dFx_N"], r["max_dFz_N"],
             r["d_peak_Fz_N"], r["d_max_Fx_N"], r["d_min_Fx_N"]))
     print()
-    print("limits (s):", {k: round(v, 10) for k, v in limit.items()})
+    print("reference: verlet at %.4g s; limits (s):" % h_ref, {k: round(v, 10) for k, v in limit.items()})
     for r in beyond:
-        print("imex at %.2f x the limit (%.4g s): %s" % (r["factor"], r["dt_s"],
+        print("imex at %.3f x the limit (%.4g s): %s" % (r["factor"], r["dt_s"],
               "finite" if r["finite"] else "blew up at %.4f s" % r["blew_up_at_s"]))
 
 
