@@ -4,7 +4,7 @@
 - unloaded ring frequencies n = 0..3 = the analytic tensioned ring on an elastic foundation;
 - static load-deflection = the tyre's vertical stiffness; contact length vs pressure x area;
 - undamped and frictionless, the mechanical energy less the axle's work is conserved over
-  the cleat, to second order in the step;
+  the cleat, converging faster than first order in the step (10x over a factor 4);
 - implicit friction: stick below the limit, slide at mu f_n above it;
 - peak Fz converged in the segment count; the cleat's Fx lobes; smoother than a point contact.
 """
