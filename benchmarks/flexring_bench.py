@@ -2,7 +2,7 @@
 
 The scenario is `benchmarks/run.py`'s flexring section: frey_ps2, 100 segments x 5 blocks,
 fixed axle, the default 9.5 x 19 mm cleat, 10 km/h, 5778 N, through the model interface
-(`jt.build(...)()`: the traced steady-rolling start and the Verlet scan), `duration` s.
+(`jt.build(...)()`: the traced steady-rolling start and the integrator's scan), `duration` s.
 
 - `flexring_rtf`: the single run's wall time / simulated time (s per simulated s), best of
   3 after the compiling first call;

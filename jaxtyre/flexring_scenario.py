@@ -78,7 +78,7 @@ def build_flex(scn: Scenario):
         dt = _positive("dt", scn.dt)
         if dt > limit:
             raise ValueError(f"dt = {dt:g} s is more than the flexible ring's integrator survives: the "
-                             f"linearised tyre's stability limit is {limit:.3g} s (fastest mode {omega:.4g} rad/s); "
+                             f"linearised tyre's stability limit is {limit:.3g} s (fastest explicitly integrated mode {omega:.4g} rad/s); "
                              f"use --dt <= {auto:.3g} s")
     if scn.duration / dt > MAX_STEPS:
         raise ValueError(f"dt = {dt:g} s over duration {scn.duration:g} s is {scn.duration / dt:.3g} steps; "
@@ -114,7 +114,8 @@ def simulate_flex(scn: Scenario):
         "ok": bool(tr.ok), "features": trace_features(cols),
         "static": {"deflection_m": b["static"]["deflection_m"], "contact_length_m": b["contact_length_m"],
                    "load_N": b["static_load_N"]},
-        "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction", "dt_s": b["sim"].dt,
+        "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction",
+                   "scheme": b["sim"].scheme, "dt_s": b["sim"].dt,
                    "steps": b["sim"].steps_per_sample * (len(ts) - 1), "omega_max_rad_s": b["omega_max"],
                    "stability_limit_s": b["dt_limit"]},
         "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()},

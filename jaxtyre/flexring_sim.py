@@ -3,9 +3,9 @@ r"""Time integration of the flexible ring on the fixed-axle and quarter-car rigs
 The flexible ring is not integrated with diffrax: its friction is an implicit update
 once per step (seed 002 Eq. 2), which a Runge-Kutta stage structure would evaluate at
 stage times that are not steps. Two schemes, both with one evaluation of the tyre's forces a
-step, second order for the conservative forces (the dampers see the half-step velocity), and the
-block tips updated implicitly after each drift (`SCHEMES`; measured convergence:
-`docs/results/flexring_schemes.md`):
+step, and the block tips updated implicitly after each drift (`SCHEMES`; their measured
+convergence, slower than second order once contact, friction and the dampers' half-step velocity
+enter: `docs/results/flexring_schemes.md`):
 
 - **`"imex"`** (the default): the belt's extension beyond its prestress (the stiff,
   4 kHz, belt-wide mode that alone limits an explicit step; `models.flexring_extension`) by

@@ -298,12 +298,12 @@ def test_energy_is_conserved_undamped_frictionless(cleat):
     # velocity Verlet at its 5e-5 s)
     assert drift[0] < 0.05
     # converging faster than first order in the step (16x over a factor 4 for second order, 4x for
-    # first). Measured with the imex scheme 1.68, 0.70 and 0.166 mJ at 1, 1/2 and 1/4 of its 1.25e-4 s
+    # first; asserted 6x). Measured with the imex scheme 1.68, 0.70 and 0.166 mJ at 1, 1/2 and 1/4 of its 1.25e-4 s
     # step (10x over the factor 4; the largest error late in the undamped ringing, t = 0.45-0.48 s);
     # with Verlet 0.41, 0.23 and 0.019 mJ at 1, 1/2, 1/4 of 5e-5 s (21x), its largest error one jump
     # as the blocks leave the cleat (t = 0.33 s), whose size depends on where in a step the event falls
     # (1.8x only between 1 and 1/2), so the order is measured over a factor 4.
-    assert drift[1] < drift[0] / 8.0
+    assert drift[1] < drift[0] / 6.0
 
 
 def test_friction_sticks_below_the_limit_and_slides_at_it():

@@ -121,8 +121,8 @@ def test_imex_converges_to_verlet_and_its_limit_is_predicted(cleat):
         sim, fx, fz = _run(b, dt, "imex")
         errors[sim.dt] = max(np.abs(fx - fx_ref).max(), np.abs(fz - fz_ref).max())
     (h1, e1), (h2, e2) = sorted(errors.items(), reverse=True)
-    # peaks 900 N (Fx), 6875 N (Fz); measured 3.26 N at the default 1.25e-4 s, 1.04 N at 5e-5 s (Verlet's 1.04 N at
-    # its default 5e-5 s; docs/results/flexring_schemes.md): converging, below 0.6 % of the Fx peak
+    # peaks 900 N (Fx), 6875 N (Fz); over 0.2 s of the pass (docs/results/flexring_schemes.md) 3.26 N at the default
+    # 1.25e-4 s, 1.04 N at 5e-5 s (Verlet's 1.04 N at its default 5e-5 s): converging, below 0.6 % of the Fx peak
     assert e1 < 5.0 and e2 < e1 / 2.0, errors
     assert fz_ref.max() > 6500.0  # it hit the cleat
     # the predicted limit (1.855e-4 s): 3 steps a sample (0.90 of it) hold through the impact, 2 (1.35 of it) do

@@ -40,8 +40,8 @@ def rig():
     load, V = 5778.0, 20.0 / 3.6
     road = ContactRoad(-1.0, 0.01, jnp.zeros(601))  # flat, x = -1 .. 5 m
     q0, _ = static_solve(p, road, load, spin=V / p.r_belt)
-    # 50 segments: the step limit is 1.45e-4 s (the belt's extension mode; flexring_slip.md), so
-    # 1e-4 s without the eigen-analysis that finds it; a blown-up run fails the finite check
+    # 50 segments: velocity Verlet's step limit is 1.45e-4 s (the belt's extension mode; flexring_slip.md), the
+    # default imex scheme's longer, so 1e-4 s without the eigen-analysis that finds it; a blown-up run fails the finite check
     dt = 1e-4
     spec = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
     free = make_flex_simulator(p, spec, FREE_S, FS, dt, return_states=True)

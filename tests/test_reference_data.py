@@ -1,5 +1,9 @@
 """The flexible ring reference cleat files (`data/flexring/`, `data/flexring_holdout/`) as written.
 
+The files were written with velocity Verlet at 5e-5 s (before 2026-12-24); "run 0 is that command's
+run, to rounding" held for the code that wrote them, and today's default imex scheme gives traces a few
+newtons from it (`docs/results/flexring_schemes.md`; `data/make_flexring_reference.py`, "Integrator").
+
 Read from the CSVs only (no simulation): every file's flat lead-in is settled, its header
 says truthfully which `jaxtyre simulate` run its run 0 is cut from, that it is the mean of
 `N_PHASE` runs with the belt's segment phase shifted and their spread, and its index row matches it.

@@ -88,7 +88,7 @@ def extension_solve(p: FlexRingParams, t, r, G, iterations: int = EXTENSION_ITER
         dev = t[0] * tn[0] + t[1] * tn[1] - math.cos(2.0 * math.pi / N)  # t_i . t_{i+1} - c
         for _ in range(iterations):
             y = G @ (b + jnp.roll(dev * y, 1) + dev * jnp.roll(y, -1))
-    yt = t * y  # segment i: -t_i y_i on node i, +t_i y_i on node i + 1
+    yt = t * y  # B^T y: segment i gives -t_i y_i to node i, +t_i y_i to node i + 1; delta = r - B^T y
     return (r + yt - jnp.roll(yt, 1, axis=1)).reshape(-1)
 
 

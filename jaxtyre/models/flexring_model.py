@@ -55,8 +55,8 @@ class FlexSolver:
     solve: object  # jitted solve_fn
     solve_fn: object  # (params, rig, road, start: FlexStart) -> (Trace, q at each sample), `make_solve`
     ts: np.ndarray  # s, output samples
-    omega_max: float  # rad/s, fastest mode at the build's static state
-    dt_limit: float  # s, the stability limit there
+    omega_max: float  # rad/s, fastest mode of what the scheme integrates explicitly, at the build's static state
+    dt_limit: float  # s, the scheme's stability limit there
     static: dict  # the build's static solve: iterations, residual, deflection
     contact_length_m: float
 
@@ -217,7 +217,8 @@ class FlexRingModel(AbstractTyreModel):
         return {"segments": p.n_seg, "blocks_per_segment": p.n_blocks,
                 "static": {"deflection_m": sv.static["deflection_m"], "contact_length_m": sv.contact_length_m,
                            "load_N": float(b.rig.load)},
-                "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction", "dt_s": b.dt,
+                "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction",
+                           "scheme": sv.run.scheme, "dt_s": b.dt,
                            "steps": sv.run.steps_per_sample * (len(sv.ts) - 1), "omega_max_rad_s": sv.omega_max,
                            "stability_limit_s": sv.dt_limit, "start": f"steady rolling, traced Newton to {NEWTON_TIGHT:g} of the load"},
                 "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()}}
