@@ -3,7 +3,7 @@ r"""Time integration of the flexible ring on the fixed-axle and quarter-car rigs
 The flexible ring is not integrated with diffrax: its friction is an implicit update
 once per step (seed 002 Eq. 2), which a Runge-Kutta stage structure would evaluate at
 stage times that are not steps. Two schemes, both with one evaluation of the tyre's forces a
-step, and the block tips updated implicitly after each drift (`SCHEMES`; their measured
+step (`"imex"`: of its explicit part, and two of the extension's), and the block tips updated implicitly after each drift (`SCHEMES`; their measured
 convergence, slower than second order once contact, friction and the dampers' half-step velocity
 enter: `docs/results/flexring_schemes.md`):
 
