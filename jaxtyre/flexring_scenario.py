@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .constants import G
-from .flexring_sim import RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
+from .flexring_sim import SCHEME_KINDS, RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
 from .models.flexring import ContactRoad, DrumContactRoad
 from .models.flexring_static import contact_length, static_and_step
 from .models.flexring_tyres import flexring_tyre
@@ -114,8 +114,7 @@ def simulate_flex(scn: Scenario):
         "ok": bool(tr.ok), "features": trace_features(cols),
         "static": {"deflection_m": b["static"]["deflection_m"], "contact_length_m": b["contact_length_m"],
                    "load_N": b["static_load_N"]},
-        "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction",
-                   "scheme": b["sim"].scheme, "dt_s": b["sim"].dt,
+        "solver": {"kind": SCHEME_KINDS[b["sim"].scheme], "scheme": b["sim"].scheme, "dt_s": b["sim"].dt,
                    "steps": b["sim"].steps_per_sample * (len(ts) - 1), "omega_max_rad_s": b["omega_max"],
                    "stability_limit_s": b["dt_limit"]},
         "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()},

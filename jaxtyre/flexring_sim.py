@@ -65,6 +65,16 @@ from .simulate import MAX_FORCE, Trace, sample_times
 
 STEP_SAFETY = 0.8  # of the longest stable step at the static state (the contact stiffens at the obstacle)
 SCHEMES = ("imex", "verlet")  # the module docstring's; the first is the default
+SCHEME_KINDS = {  # what summaries say of each
+    "imex": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction",
+    "verlet": "velocity Verlet + implicit friction",
+}
+
+
+def check_scheme(scheme: str) -> str:
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme = {scheme!r} must be one of {', '.join(SCHEMES)}")
+    return scheme
 
 
 class RigSpec(NamedTuple):
@@ -174,9 +184,7 @@ def make_flex_simulator(p: FlexRingParams, rig: RigSpec, duration: float, sample
     axle's work at every step, 25 more XLA kernels a sample and 5 more a step (79 instead of 74;
     the model interface's solve never computed it: XLA dropped what its `Trace` does not return).
     """
-    if scheme not in SCHEMES:
-        raise ValueError(f"scheme = {scheme!r} must be one of {', '.join(SCHEMES)}")
-    imex = scheme == "imex"
+    imex = check_scheme(scheme) == "imex"
     ts = np.asarray(sample_times(duration, sample_rate))
     interval = float(ts[1] - ts[0])
     k = max(1, int(math.ceil(interval / dt - 1e-9)))

@@ -1122,7 +1122,9 @@ def _assumptions_record(p, dt, rate, flex: dict | None) -> dict:
     rec["integration"] = {"rrt10": {"solver": "RKC2, fixed step (scenario.cheapest_step)", "dt_s": dt,
                                     "fastest_mode_per_s": rate, "lambda_dt": rate * dt}}
     if flex is not None:
-        rec["integration"]["flexring"] = {"solver": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction (flexring_sim)",
+        from ..flexring_sim import SCHEME_KINDS, SCHEMES
+
+        rec["integration"]["flexring"] = {"solver": SCHEME_KINDS[SCHEMES[0]] + " (flexring_sim)",
                                           "dt_s": flex["dt"], "stability_limit_s": flex["dt_limit"]}
     return rec
 

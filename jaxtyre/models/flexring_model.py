@@ -213,12 +213,13 @@ class FlexRingModel(AbstractTyreModel):
         return b.solver.solve(params, rig, b.road, b.extra)[0]
 
     def summary(self, b: Built) -> dict:
+        from ..flexring_sim import SCHEME_KINDS
+
         p, sv = b.params, b.solver
         return {"segments": p.n_seg, "blocks_per_segment": p.n_blocks,
                 "static": {"deflection_m": sv.static["deflection_m"], "contact_length_m": sv.contact_length_m,
                            "load_N": float(b.rig.load)},
-                "solver": {"kind": "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction",
-                           "scheme": sv.run.scheme, "dt_s": b.dt,
+                "solver": {"kind": SCHEME_KINDS[sv.run.scheme], "scheme": sv.run.scheme, "dt_s": b.dt,
                            "steps": sv.run.steps_per_sample * (len(sv.ts) - 1), "omega_max_rad_s": sv.omega_max,
                            "stability_limit_s": sv.dt_limit, "start": f"steady rolling, traced Newton to {NEWTON_TIGHT:g} of the load"},
                 "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()}}
@@ -237,7 +238,7 @@ class FlexRingModel(AbstractTyreModel):
     def build(self, scn) -> Built:
         from .. import road as roads
         from ..flexring_scenario import build_flex
-        from ..flexring_sim import FlexRig
+        from ..flexring_sim import SCHEME_KINDS, FlexRig
         from ..scenario import speed_range
 
         if scn.model != self.name:
@@ -262,7 +263,7 @@ class FlexRingModel(AbstractTyreModel):
                             fb["contact_length_m"])
         eff = roads.envelope(fb["profile"], tp.a_e, tp.b_e, tp.c_e, tp.l_s)
         info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs),
-                ("solver", "IMEX: velocity Verlet, the belt's extension by the trapezoidal rule, implicit friction"), ("segments", p.n_seg), ("blocks", p.n_blocks))
+                ("solver", SCHEME_KINDS[sim.scheme]), ("segments", p.n_seg), ("blocks", p.n_blocks))
         return Built(self, scn, p, rig, fb["road"], fb["profile"], eff, FlexStart(fb["q0"], fb["qd0"]),
                      float(sim.dt), 0.0, solver, info)
 

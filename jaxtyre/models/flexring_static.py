@@ -273,13 +273,13 @@ def longest_step(p: FlexRingParams, road, q, K=None, scheme: str = "imex") -> tu
     """
     K = np.asarray(_stiffness(p, road, q)) if K is None else np.asarray(K)
     C = np.asarray(_damping(p, road, q))
-    if scheme == "imex":
+    from ..flexring_sim import check_scheme  # lazily: flexring_sim imports this module's package
+
+    if check_scheme(scheme) == "imex":
         from .flexring_extension import extension_matrices
 
         K_ext, C_ext = extension_matrices(p, q)
         K, C = K - K_ext, C - C_ext
-    elif scheme != "verlet":
-        raise ValueError(f"scheme = {scheme!r} must be imex or verlet")
     return _step_limit(K, C, float(p.m_node))
 
 
