@@ -135,12 +135,20 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
     geometry window is sized for the largest cams they allow).
     """
     from .model import get_model
+
+    geometry = _fit_geometry(scn, free, bounds)
+    return build(scn) if geometry is None else get_model(scn.model).build(scn, geometry=geometry)
+
+
+def _fit_geometry(scn: Scenario, free, bounds: Optional[dict] = None) -> Optional[dict]:
+    """{cam name: (lower, upper)} of the free cams of `scn`'s tyre at its load (None: no cam is free)."""
+    from .model import get_model
     from .models.rigid_ring_geometry import GEOMETRY_NAMES
     from .models.rigid_ring_ratios import RATIO_NAMES
 
     cams = [n for n in free if n in GEOMETRY_NAMES + RATIO_NAMES]
     if not cams:
-        return build(scn)
+        return None
     model = get_model(scn.model)
     if not hasattr(model, "with_geometry"):
         raise ValueError(f"free = {cams[0]!r}: model {scn.model} has no enveloping cams")
@@ -152,17 +160,46 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
     p, _ = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
     ratios = tyre_ratios(scn, p) if set(cams) & set(RATIO_NAMES) else {}
     given = bounds or {}
-    return model.build(scn, geometry={n: given.get(n) or (ratio_bounds(n, ratios[n]) if n in ratios else cam_bounds(n, p))
-                                      for n in cams})
+    return {n: given.get(n) or (ratio_bounds(n, ratios[n]) if n in ratios else cam_bounds(n, p)) for n in cams}
+
+
+def _alike_key(scn: Scenario) -> Scenario:
+    """What tests built alike share: the scenario but for speed and load."""
+    return dataclasses.replace(scn, speed_kmh=0.0, load=0.0, max_speed_kmh=None)
+
+
+def build_for_fit_alike(scns, free, bounds: Optional[dict] = None) -> list:
+    """`build_for_fit` of each scenario, those that differ only in speed and load built alike
+    (`AbstractTyreModel.build_alike`: one solver, so the fit solves them as one vmapped
+    solve; `identify.make_objective`). Scenarios whose free cams' bounds differ (ratios at
+    different loads) are built apart."""
+    from .model import get_model
+
+    scns = list(scns)
+    out = [None] * len(scns)
+    groups = {}
+    for i, s in enumerate(scns):
+        groups.setdefault(_alike_key(s), []).append(i)
+    for idx in groups.values():
+        geos = [_fit_geometry(scns[i], free, bounds) for i in idx]
+        if len(idx) == 1 or any(g != geos[0] for g in geos):
+            for i in idx:
+                out[i] = build_for_fit(scns[i], free, bounds)
+            continue
+        for i, b in zip(idx, get_model(scns[idx[0]].model).build_alike([scns[i] for i in idx], geos[0])):
+            out[i] = b
+    return out
 
 
 def build_tests(opts: FitOptions, args=None, flag: str = "--measured"):
     """One `identify.Test` per `args` (default `opts.measured`)."""
-    tests = []
+    tests, read = [], []
     for arg in opts.measured if args is None else args:
         path, own = parse_measured_arg(arg)
         data = read_measured(path)
-        b = build_for_fit(test_scenario(opts.scenario, data["t_s"], own, f"{flag} {arg}"), opts.free, opts.bounds)
+        read.append((path, own, data, test_scenario(opts.scenario, data["t_s"], own, f"{flag} {arg}")))
+    builts = build_for_fit_alike([r[3] for r in read], opts.free, opts.bounds)
+    for (path, own, data, _), b in zip(read, builts):
         tests.append(build_test(path, b, data["t_s"], data["Fx_N"], data["Fz_N"], own.get("steady")))
     if not tests and args is None:
         raise ValueError("--measured: at least one measured test is needed")

@@ -52,6 +52,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .distributed import on_main
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
+from .model import solve_stacked, stack_groups
 from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
 
 PENALTY = 1.0e6
@@ -275,9 +276,11 @@ class Test:
         """Simulated (Fx, Fz) at the measured sample times, and the solver's ok flag (`built`: this
         test's build in another precision, `identify.in_precision`)."""
         tr = (self.built if built is None else built)(p, mode="forward" if forward_mode else "reverse")
-        fx = jnp.interp(self.target.t, tr.t, tr.Fx)
-        fz = jnp.interp(self.target.t, tr.t, tr.Fz)
-        return fx, fz, tr.ok
+        return self.at_samples(tr)
+
+    def at_samples(self, tr):
+        """`(Fx, Fz, ok)` of the trace `tr` at the measured sample times."""
+        return jnp.interp(self.target.t, tr.t, tr.Fx), jnp.interp(self.target.t, tr.t, tr.Fz), tr.ok
 
 
 PRECISIONS = ("float64", "float32")
@@ -322,17 +325,33 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
     if kind not in LOSS_KINDS:
         raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
     runs = [in_precision(t.built, precision) for t in tests]  # the solves' data in the search's precision
+    # tests built alike (`fit.build_tests`: one solver for several speeds and loads) run as one
+    # vmapped solve: n_tests x population members in one loop instead of n_tests loops in turn
+    groups = stack_groups(runs)
+    mode = "forward" if forward_mode else "reverse"
 
     def clean(total, ok):
         return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
 
+    def simulated(u):
+        """Every test's `(Fx, Fz, ok)` at its samples, in the tests' order."""
+        # the free parameters on each test's own tyre: the load-dependent ones (contact
+        # half length, cam spacing, tread mass, ...) stay those of the test's load
+        ps = [in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision) for t in tests]
+        out = [None] * len(tests)
+        for g in groups:
+            if len(g) == 1:
+                out[g[0]] = tests[g[0]].forces(ps[g[0]], forward_mode, runs[g[0]])
+                continue
+            trs = solve_stacked([runs[i] for i in g], jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[ps[i] for i in g]),
+                                mode)
+            for k, i in enumerate(g):
+                out[i] = tests[i].at_samples(jax.tree_util.tree_map(lambda x: x[k], trs))
+        return out
+
     def f(u):
         total, total_exact, ok, forces = 0.0, 0.0, True, []
-        for t, built in zip(tests, runs):
-            # the free parameters on each test's own tyre: the load-dependent ones (contact
-            # half length, cam spacing, tread mass, ...) stay those of the test's load
-            p = in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision)
-            fx, fz, ok_t = t.forces(p, forward_mode, built)
+        for t, (fx, fz, ok_t) in zip(tests, simulated(u)):
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             if with_exact:  # no tangents needed through the exact loss
                 total_exact = total_exact + loss(t.target, jax.lax.stop_gradient(fx), jax.lax.stop_gradient(fz), kind)

@@ -43,6 +43,7 @@ import abc
 from typing import Any, Callable
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .constants import KMH
@@ -205,6 +206,14 @@ class AbstractTyreModel(eqx.Module):
     def default_free(self) -> tuple[str, ...]:
         """The parameters `fit` and `jacobian` take when none are named."""
 
+    def build_alike(self, scns, geometry: dict | None = None) -> list[Built]:
+        """Builds of tests that differ only in speed and load; a model that can make them share
+        one `solver` object (the same statics: step, grid, start) does, and `solve_stacked`
+        then runs them as one vmapped solve. Default: `build` each (nothing shared)."""
+        if geometry:
+            raise ValueError(f"model {self.name} has no cam geometry to rebuild in the solve")
+        return [self.build(s) for s in scns]
+
     def summary(self, b: Built) -> dict:
         """What `simulate`'s summary.json says of this model's build (parameters, solver ...)."""
         return {}
@@ -255,6 +264,49 @@ def get_model(name: str) -> AbstractTyreModel:
 def build(scn) -> Built:
     """Validate a `Scenario` and build it with its model (see `Scenario`)."""
     return get_model(scn.model).build(scn)
+
+
+def _leaf_sig(b: Built):
+    return [(jnp.shape(x), jnp.result_type(x)) for x in jax.tree_util.tree_leaves(b)]
+
+
+def stack_groups(builts) -> list[list[int]]:
+    """`builts` (indices, in order) in groups that `solve_stacked` can run as one solve: builds
+    that share one `solver` object (`AbstractTyreModel.build_alike`) and whose leaves have
+    the same shapes and dtypes. A build alone is a group of one."""
+    groups = []
+    for i, b in enumerate(builts):
+        for g in groups:
+            if builts[g[0]].solver is b.solver and _leaf_sig(builts[g[0]]) == _leaf_sig(b):
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    return groups
+
+
+def solve_stacked(builts, params, mode: str = "reverse") -> Trace:
+    r"""The builds of one `stack_groups` group solved as one vmapped solve: `params` is their
+    parameter pytrees stacked on a leading axis (one per build, in order), and so is every leaf
+    of the returned `Trace`.
+
+    The first build's static fields (model, step, start, output grid, solver) serve all: that
+    is what sharing one `solver` object promises; each build brings its own leaves (rig:
+    speed, load, start position; road; extra).
+    """
+    builts = list(builts)
+    ref = builts[0]
+    treedef = jax.tree_util.tree_structure(ref)
+    for b in builts[1:]:
+        if b.solver is not ref.solver or _leaf_sig(b) != _leaf_sig(ref):
+            raise ValueError("solve_stacked: the builds do not share one solver and leaf shapes (stack_groups)")
+    leaves = [jnp.stack([jnp.asarray(x) for x in xs]) for xs in zip(*(jax.tree_util.tree_leaves(b) for b in builts))]
+
+    def one(ls, p):
+        b = jax.tree_util.tree_unflatten(treedef, ls)
+        return b.model.solve(b, p, b.rig, mode)
+
+    return jax.vmap(one)(leaves, params)
 
 
 def modes(b: Built) -> dict[str, list[dict]]:

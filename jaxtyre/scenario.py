@@ -344,8 +344,25 @@ def speed_range(scn: Scenario, p: TyreParams, profile_end: Optional[float] = Non
     return float(lo), float(hi)
 
 
-def build_road(scn: Scenario, p: TyreParams):
-    """Profile, effective road, and the wheel's start position (m) and road height there."""
+def road_margin(scn: Scenario, p: TyreParams) -> Optional[float]:
+    """How far (m) a built-in road reaches either side of its obstacle for `scn` and tyre `p`: the
+    travel of the fastest speed of the range to or from the obstacle, plus the cams' reach.
+    None for a road file (its own extent)."""
+    if scn.road not in ROAD_NAMES:
+        return None
+    t_obs = scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle
+    reach = float(p.a_e) + float(p.l_s) + 0.05
+    travel = max(scn.speed * max(t_obs, scn.duration - t_obs),
+                 speed_range(scn, p)[1] / 3.6 * max(t_obs, scn.duration - t_obs))
+    return travel + reach
+
+
+def build_road(scn: Scenario, p: TyreParams, margin: Optional[float] = None):
+    """Profile, effective road, and the wheel's start position (m) and road height there.
+
+    `margin` (m, built-in roads): build the road at least this far either side of the obstacle
+    (tests that share one grid: `RigidRingModel.build_alike`); the road is flat there, so
+    only the grid's extent changes."""
     opts = dict(scn.road_options)
     if scn.crg_v is not None and (scn.road in ROAD_NAMES or os.path.splitext(scn.road)[1].lower() != ".crg"):
         raise ValueError(f"crg_v = {scn.crg_v!r} applies to OpenCRG roads (.crg) only, not to road {scn.road}")
@@ -369,8 +386,7 @@ def build_road(scn: Scenario, p: TyreParams):
                 f"of road, {n_road:.3g} samples at {roads.DEFAULT_DX:g} m (at most {MAX_ROAD_SAMPLES:.3g}): "
                 f"lower the speed or the duration")
         # the road serves every speed of the range
-        travel = max(travel, speed_range(scn, p)[1] / 3.6 * max(t_obs, scn.duration - t_obs))
-        profile = roads.build(scn.road, x_ref=0.0, margin=travel + reach, **opts)
+        profile = roads.build(scn.road, x_ref=0.0, margin=max(road_margin(scn, p), margin or 0.0), **opts)
         x_start = -scn.speed * t_obs
         z_start = 0.0
     else:

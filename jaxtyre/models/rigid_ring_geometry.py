@@ -154,6 +154,16 @@ def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
     return GeometryWindow(i0, i1, K, bounds, runs if 2 * runs.count < 2 * K + 1 else None)
 
 
+def union_window(profile: Profile, windows) -> GeometryWindow:
+    """One window of `profile` that holds every one of `windows` (same bounds): the cams are
+    rebuilt over all of it, and outside each test's own window the road is flat for its
+    widest cams, so the envelope there is the profile itself."""
+    windows = list(windows)
+    i0, i1, K = min(w.i0 for w in windows), max(w.i1 for w in windows), max(w.K for w in windows)
+    runs = CamRuns.of(np.asarray(profile.z)[i0:i1])
+    return GeometryWindow(i0, i1, K, windows[0].bounds, runs if 2 * runs.count < 2 * K + 1 else None)
+
+
 def effective_road(profile: Profile, win: GeometryWindow, a_e, b_e, c_e, l_s) -> EffectiveRoad:
     r"""The effective road for (possibly traced) cams: the envelope in the window, the profile outside.
 

@@ -112,9 +112,11 @@ class RigidRingModel(AbstractTyreModel):
         """This model with the cams `bounds` {name: (lower, upper)} rebuilt inside the solve."""
         return RigidRingModel(self.couplings, check_bounds(bounds, p))
 
-    def build(self, scn, geometry: dict | None = None) -> Built:
+    def build(self, scn, geometry: dict | None = None, road_margin: float | None = None) -> Built:
         """Build the test; `geometry` {cam name: (lower, upper)} makes those cams fittable
-        (the effective road is then rebuilt in every solve, in a window: `rigid_ring_geometry`)."""
+        (the effective road is then rebuilt in every solve, in a window: `rigid_ring_geometry`);
+        `road_margin` (m): a built-in road at least this long either side of its obstacle
+        (`scenario.build_road`)."""
         from ..rigs import make_rig
         from ..scenario import QUIET_MARGIN, build_road, check_common, quiet_until, speed_range
 
@@ -123,7 +125,7 @@ class RigidRingModel(AbstractTyreModel):
         check_common(scn)
         p, qc = self.default_params(scn)
         dt, stages = self.step_and_stages(scn, p)
-        profile, eff, x_start, z_start = build_road(scn, p)
+        profile, eff, x_start, z_start = build_road(scn, p, road_margin)
         if getattr(scn, "contact", "cams") != "cams":  # the area contact's effective road instead of the cams'
             if geometry or self.geometry:
                 raise ValueError(f"contact = {scn.contact!r}: the cam geometry (a_e, b_e, c_e, l_s or their ratios) "
@@ -155,12 +157,61 @@ class RigidRingModel(AbstractTyreModel):
                 t_start = min(t_start, max(0.0, (x_w - x_start) / scn.speed - QUIET_MARGIN))
             else:
                 t_start = 0.0
-        cfg = self.couplings
-        run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver, t_start=t_start))
-        run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, solver,
-                                         adjoint=diffrax.ForwardMode(), t_start=t_start))
         info = (("speed_range_kmh", lo_hi), ("t_obstacle", t_obs), ("solver", f"diffrax RKC2 ({stages} stages), fixed step"))
-        return Built(model, scn, p, rig, eff, profile, eff, qc, dt, t_start, RigidRingSolver(run, run_fwd, window, solver), info)
+        return Built(model, scn, p, rig, eff, profile, eff, qc, dt, t_start,
+                     self._solver(scn, rig, solver, window, t_start), info)
+
+    def _solver(self, scn, rig, spec: Solver, window, t_start: float) -> RigidRingSolver:
+        """The jitted solves (reverse and forward mode) from `t_start`."""
+        cfg = self.couplings
+        run = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, spec, t_start=t_start))
+        run_fwd = jax.jit(make_simulator(rig, cfg, scn.duration, scn.sample_rate, spec,
+                                         adjoint=diffrax.ForwardMode(), t_start=t_start))
+        return RigidRingSolver(run, run_fwd, window, spec)
+
+    def build_alike(self, scns, geometry: dict | None = None) -> list[Built]:
+        r"""Builds of several tests that differ only in speed and load, made to share one solver.
+
+        Built-in roads are built on one grid (the longest margin any of them needs), the cams'
+        window is the union of theirs, and every test integrates from the earliest start
+        (each start is a static equilibrium on a flat lead-in, so starting earlier is exact
+        too); when step, stages and grids then agree, the builds share one `solver` object,
+        which `model.solve_stacked` runs as one vmapped solve (a fit over several speeds and
+        loads: one simulation of `n_tests x population` members instead of `n_tests` in turn).
+        Otherwise (a road file of speed-dependent length, different steps) the builds are
+        returned as `build` makes them, each with its own solver.
+        """
+        from ..scenario import road_margin
+
+        scns = list(scns)
+        if len(scns) < 2:
+            return [self.build(s, geometry) for s in scns]
+        ps = [self.default_params(s)[0] for s in scns]
+        margins = [road_margin(s, p) for s, p in zip(scns, ps)]
+        margin = None if any(m is None for m in margins) else max(margins)
+        bs = [self.build(s, geometry, margin) for s in scns]
+        b0 = bs[0]
+        same = all(b.dt == b0.dt and b.solver.spec == b0.solver.spec and b.model == b0.model
+                   and b.profile.z.shape == b0.profile.z.shape and b.profile.x0 == b0.profile.x0
+                   and (b.solver.window is None) == (b0.solver.window is None)
+                   and dataclasses.replace(b.scenario, speed_kmh=0.0, load=0.0, max_speed_kmh=None)
+                   == dataclasses.replace(b0.scenario, speed_kmh=0.0, load=0.0, max_speed_kmh=None) for b in bs)
+        if not same:
+            return bs
+        window = b0.solver.window
+        if window is not None:
+            from .rigid_ring_geometry import union_window
+
+            window = union_window(b0.profile, [b.solver.window for b in bs])
+        t_start = min(b.t_start for b in bs)
+        if window is not None:  # quiet only until the widest cams reach the union's window
+            from ..scenario import QUIET_MARGIN
+
+            x_w = float(b0.profile.x0) + window.i0 * float(b0.profile.dx)
+            t_start = min([t_start] + [max(0.0, (x_w - float(b.rig.x_start)) / b.scenario.speed - QUIET_MARGIN)
+                                       if b.scenario.speed > 0 else 0.0 for b in bs])
+        solver = self._solver(b0.scenario, b0.rig, b0.solver.spec, window, t_start)
+        return [dataclasses.replace(b, t_start=t_start, solver=solver) for b in bs]
 
     def summary(self, b: Built) -> dict:
         out = {"removed_parameters": list(self.couplings.removed), "params": b.params.to_dict(),

@@ -1,0 +1,103 @@
+"""Tests built alike (`AbstractTyreModel.build_alike`) and solved as one (`model.solve_stacked`).
+
+A fit over several speeds and loads builds them on one road grid, with one cam window and
+one start, so that one vmapped solve runs them all. Each check is against something
+computed another way: the alike builds against the tests built apart (their own grid,
+window and start: starting earlier on the flat lead-in and rebuilding the cams over more
+flat road must change nothing but rounding), the stacked solve against the builds called
+one by one, and the fit's stacked objective against the objective of the tests built apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxtyre as jt
+from jaxtyre.fit import build_for_fit, build_for_fit_alike
+from jaxtyre.identify import Space, build_test, make_objective
+from jaxtyre.model import solve_stacked, stack_groups
+
+BASE = jt.Scenario(model="rrt10", duration=0.25, sample_rate=1000.0)
+POINTS = ((10.0, 5778.0), (30.0, 4000.0), (20.0, 4900.0))
+FREE = ("k_vr", "c_vr", "k_z", "ellips_length", "q_ra1")
+
+
+@pytest.fixture(scope="module")
+def scenarios():
+    return [dataclasses.replace(BASE, speed_kmh=v, load=w) for v, w in POINTS]
+
+
+@pytest.fixture(scope="module")
+def alike(scenarios):
+    return build_for_fit_alike(scenarios, FREE)
+
+
+@pytest.fixture(scope="module")
+def apart(scenarios):
+    return [build_for_fit(s, FREE) for s in scenarios]
+
+
+def rel(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(np.asarray(b))))
+
+
+def test_alike_builds_share_one_solver_and_start(alike, apart):
+    assert stack_groups(alike) == [[0, 1, 2]]
+    assert stack_groups(apart) == [[0], [1], [2]]
+    # the common start is the earliest of the tests' own, and it is later than t = 0
+    assert alike[0].t_start == pytest.approx(min(b.t_start for b in apart), abs=1e-12) and alike[0].t_start > 0.0
+    assert len({b.t_start for b in apart}) == 3  # the speeds reach the cleat's window at different times
+
+
+def test_alike_builds_reproduce_the_tests_built_apart(alike, apart):
+    for a, b in zip(alike, apart):
+        ta, tb = a(), b()
+        assert bool(ta.ok) and bool(tb.ok)
+        assert a.profile.z.shape[0] >= b.profile.z.shape[0]
+        # a longer grid, a wider cam window, an earlier start: the same forces but for rounding
+        assert rel(ta.Fz, tb.Fz) < 1e-9
+        assert rel(ta.Fx, tb.Fx) < 1e-9
+        assert float(np.ptp(np.asarray(tb.Fx))) > 100.0  # the cleat is in the trace
+
+
+def test_solve_stacked_matches_the_builds_one_by_one(alike):
+    ps = [dataclasses.replace(b.params, k_vr=b.params.k_vr * (1.2 + 0.1 * i)) for i, b in enumerate(alike)]
+    stacked = solve_stacked(alike, jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *ps))
+    for k, (b, p) in enumerate(zip(alike, ps)):
+        one = b(p)
+        assert rel(stacked.Fz[k], one.Fz) < 1e-12
+        assert rel(stacked.Fx[k], one.Fx) < 1e-12
+
+
+def test_stacked_objective_matches_the_tests_built_apart(alike, apart):
+    def tests(builts):
+        out = []
+        for b in builts:  # a synthetic measurement: the tyre's own trace, the features' windows from it
+            tr = b()
+            out.append(build_test(f"{b.scenario.speed_kmh:g} km/h", b, np.asarray(tr.t), np.asarray(tr.Fx) + 5.0,
+                                  np.asarray(tr.Fz) - 20.0))
+        return out
+
+    base = alike[0].params
+    geometry = dict((n, (lo, hi)) for n, lo, hi in alike[0].model.geometry)
+    from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+
+    space = Space.make(base, FREE, geometry, check=alike[0].model.check_free,
+                       ratios=tyre_ratios(alike[0].scenario, base))
+    u = np.clip(space.from_params(base) + 0.03, 0.0, 1.0)
+    f_alike = jax.jit(make_objective(tests(alike), space, base, "both"))
+    f_apart = jax.jit(make_objective(tests(apart), space, base, "both"))
+    la, lb = float(f_alike(u)), float(f_apart(u))
+    assert la > 0.0
+    assert abs(la - lb) <= 1e-8 * lb
+
+
+def test_different_durations_are_not_built_alike():
+    scns = [BASE, dataclasses.replace(BASE, speed_kmh=20.0, duration=0.2)]
+    bs = build_for_fit_alike(scns, ("k_vr",))
+    assert stack_groups(bs) == [[0], [1]]
