@@ -25,8 +25,8 @@ import numpy as np
 from . import features as feat
 from .failure import check_trace
 from . import distributed
-from .identify import (DEFAULT_FREE, PRECISIONS, Space, build_test, make_objective, member, population_evaluator, refine,
-                       search)
+from .identify import (DEFAULT_FREE, PRECISIONS, CompileAhead, Space, build_test, make_objective, member,
+                       population_evaluator, refine, refine_step, search)
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
@@ -313,6 +313,11 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
                           forces_initial, meta, held_out=()):
     geo_dims = tuple(i for i, n in enumerate(space.names) if n in RATIO_NAMES)
     design = (2 if geo_dims else 0) if opts.design is None else opts.design
+    smooth, step = None, None
+    if opts.refine_steps > 0:  # the refinement's step compiles while the search runs
+        smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True,
+                                with_exact=True, with_forces=True)
+        step = CompileAhead(refine_step(smooth), jax.ShapeDtypeStruct((opts.n_starts, space.dim), jnp.result_type(float)))
     res = search(evaluate, u0, opts.population, opts.generations, opts.seed, opts.algorithm, opts.std0,
                  opts.checkpoint, opts.resume, meta, opts.progress, design=min(design, opts.generations),
                  design_dims=geo_dims or None, stall=opts.restart_after)
@@ -326,13 +331,11 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
     refined = None
     if opts.refine_steps > 0:
         _positive_int("refine-patience", opts.refine_patience, 0)
-        smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True,
-                                with_exact=True, with_forces=True)
         # the best member and the next best distinct draws are the starts (one vmapped call)
         starts = np.stack([u_best] + [np.clip(u_best + 0.01 * np.random.default_rng(opts.seed + k).standard_normal(len(u_best)), 0, 1)
                                       for k in range(1, opts.n_starts)])
         refined = refine(smooth, None, starts, opts.refine_steps, opts.lr, opts.progress,
-                         patience=opts.refine_patience, tol=opts.refine_tol)
+                         patience=opts.refine_patience, tol=opts.refine_tol, step=step.result())
         if distributed.process_count() > 1:  # replicated on every process; process 0's result decides
             u_r, loss_r = distributed.broadcast((np.asarray(refined.u), np.asarray(refined.loss)))
             refined = dataclasses.replace(refined, u=np.asarray(u_r), loss=float(loss_r))

@@ -659,8 +659,42 @@ def value_and_grad_forward(f, has_aux: bool = False):
     return vg
 
 
+def refine_step(smooth_objective):
+    """The refinement's jitted step over the starts: `U[n, d] -> (smooth, grad, aux)` by forward
+    mode, for `make_objective(..., forward_mode=True, with_exact=True)` (`refine` calls it)."""
+    return jax.jit(jax.vmap(value_and_grad_forward(smooth_objective, has_aux=True)))
+
+
+class CompileAhead:
+    """`fn.lower(*shapes).compile()` in a background thread, started now (the fit compiles the
+    refinement's step while the search runs: tracing and XLA's compile of a forward-mode solve
+    take seconds that the search's solves overlap). `result()` waits and returns the compiled
+    function, or raises what the compile raised. A daemon thread: an interrupted fit does not
+    wait for it."""
+
+    def __init__(self, fn, *shapes):
+        import threading
+
+        self._out, self._err = None, None
+
+        def work():
+            try:
+                self._out = fn.lower(*shapes).compile()
+            except BaseException as e:  # re-raised by result(), in the caller's thread
+                self._err = e
+
+        self._thread = threading.Thread(target=work, name="jaxtyre-compile-ahead", daemon=True)
+        self._thread.start()
+
+    def result(self):
+        self._thread.join()
+        if self._err is not None:
+            raise self._err
+        return self._out
+
+
 def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e-3,
-           progress: bool = True, patience: int = 0, tol: float = 1e-3) -> RefineResult:
+           progress: bool = True, patience: int = 0, tol: float = 1e-3, step=None) -> RefineResult:
     """Adam on the smooth loss from several starts at once (one vmapped grad per step).
 
     `smooth_objective` must be forward-mode differentiable (`make_objective(...,
@@ -674,6 +708,9 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
     `patience` > 0 (with the exact loss from the same simulation): stop early once the
     best smooth loss over the starts has not improved by a relative `tol` for `patience`
     steps.
+
+    `step`: the compiled `refine_step(smooth_objective)` for these starts' shape (e.g. from
+    `CompileAhead`), used instead of compiling it here.
     """
     from tqdm import tqdm
 
@@ -688,7 +725,7 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         upd, state = jax.vmap(opt.update)(grad, state, u)
         return jnp.clip(u + upd, 0.0, 1.0), state
 
-    probe = jax.eval_shape(smooth_objective, jax.ShapeDtypeStruct(u.shape[1:], u.dtype))
+    probe = () if step is not None else jax.eval_shape(smooth_objective, jax.ShapeDtypeStruct(u.shape[1:], u.dtype))
     if not isinstance(probe, tuple):  # the original path: the exact loss compiled apart at the end
         vg = jax.jit(jax.vmap(value_and_grad_forward(smooth_objective)))
         history = []
@@ -700,7 +737,7 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         i = int(np.argmin(exact))
         return RefineResult(np.asarray(u[i]), float(exact[i]), history, n * (steps + 1))
 
-    vg = jax.jit(jax.vmap(value_and_grad_forward(smooth_objective, has_aux=True)))
+    vg = refine_step(smooth_objective) if step is None else step
     history, best_u, best_exact, best_aux, stopped = [], None, np.inf, None, None
     best_smooth, since = np.inf, 0
     evaluations = 0

@@ -291,3 +291,20 @@ def test_float32_search_ranks_like_float64(measured):
     rel = np.abs(np.asarray(l32) / l64 - 1)
     assert np.all(rel > 0) and np.all(rel < 1e-2), rel  # not the float64 numbers, but close to them
     assert np.array_equal(np.argsort(np.asarray(l32)), np.argsort(l64))
+
+
+def test_compile_ahead_gives_the_jitted_function_and_its_errors():
+    """`CompileAhead` (the fit compiles the refinement's step while the search runs): the compiled
+    function computes what the jitted one does, and an error in tracing reaches the caller."""
+    from jaxtyre.identify import CompileAhead
+
+    f = jax.jit(lambda x: jnp.cumsum(jnp.sin(x) ** 2, axis=-1))
+    x = jnp.linspace(0.0, 3.0, 12).reshape(3, 4)
+    ahead = CompileAhead(f, jax.ShapeDtypeStruct(x.shape, x.dtype))
+    assert np.array_equal(np.asarray(ahead.result()(x)), np.asarray(f(x)))
+
+    def bad(x):
+        raise ValueError("rule broken in the trace")
+
+    with pytest.raises(ValueError, match="rule broken in the trace"):
+        CompileAhead(jax.jit(bad), jax.ShapeDtypeStruct((2,), jnp.float64)).result()
