@@ -25,8 +25,8 @@ import numpy as np
 from . import features as feat
 from .failure import check_trace
 from . import distributed
-from .identify import (DEFAULT_FREE, PRECISIONS, CompileAhead, Space, build_test, make_objective, member,
-                       population_evaluator, refine, refine_step, search)
+from .identify import (DEFAULT_FREE, PRECISIONS, Background, CompileAhead, Space, build_test, make_objective,
+                       member, population_evaluator, refine, refine_step, search)
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
@@ -317,7 +317,13 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
     if opts.refine_steps > 0:  # the refinement's step compiles while the search runs
         smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True,
                                 with_exact=True, with_forces=True)
-        step = CompileAhead(refine_step(smooth), jax.ShapeDtypeStruct((opts.n_starts, space.dim), jnp.result_type(float)))
+        starts_shape = jax.ShapeDtypeStruct((opts.n_starts, space.dim), jnp.result_type(float))
+        step = CompileAhead(refine_step(smooth), starts_shape)
+    # the held-out tests' solves compile (a first solve at the start) while the search runs too
+    # (with parameters made as `validate` makes them: the same types, so its call finds the compiled solve)
+    warm = Background(lambda: [jax.block_until_ready(t.forces(space.to_params(jnp.asarray(u0), t.built.params,
+                                                                              t.built.scenario.load)))
+                               for t in held_out]) if held_out else None
     res = search(evaluate, u0, opts.population, opts.generations, opts.seed, opts.algorithm, opts.std0,
                  opts.checkpoint, opts.resume, meta, opts.progress, design=min(design, opts.generations),
                  design_dims=geo_dims or None, stall=opts.restart_after)
@@ -367,6 +373,8 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
             "trace": {"t_s": np.asarray(tg.t), "Fx_meas": np.asarray(tg.fx), "Fz_meas": np.asarray(tg.fz),
                       "Fx_fit": np.asarray(fx), "Fz_fit": np.asarray(fz)},
         })
+    if warm is not None:
+        warm.result()
     validation = validate(held_out, space, u_final)
     wall = time.perf_counter() - t0
     return {

@@ -343,8 +343,8 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
             if len(g) == 1:
                 out[g[0]] = tests[g[0]].forces(ps[g[0]], forward_mode, runs[g[0]])
                 continue
-            trs = solve_stacked([runs[i] for i in g], jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[ps[i] for i in g]),
-                                mode)
+            stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[ps[i] for i in g])
+            trs = solve_stacked([runs[i] for i in g], stacked, mode)
             for k, i in enumerate(g):
                 out[i] = tests[i].at_samples(jax.tree_util.tree_map(lambda x: x[k], trs))
         return out
@@ -665,25 +665,24 @@ def refine_step(smooth_objective):
     return jax.jit(jax.vmap(value_and_grad_forward(smooth_objective, has_aux=True)))
 
 
-class CompileAhead:
-    """`fn.lower(*shapes).compile()` in a background thread, started now (the fit compiles the
-    refinement's step while the search runs: tracing and XLA's compile of a forward-mode solve
-    take seconds that the search's solves overlap). `result()` waits and returns the compiled
-    function, or raises what the compile raised. A daemon thread: an interrupted fit does not
-    wait for it."""
+class Background:
+    """`fn()` in a background thread, started now; `result()` waits and returns its value, or
+    raises what it raised. The fit compiles the refinement's step (`CompileAhead`) and warms the
+    held-out tests' solves while the search runs: tracing and XLA's compile take seconds that
+    the search's solves overlap. A daemon thread: an interrupted fit does not wait for it."""
 
-    def __init__(self, fn, *shapes):
+    def __init__(self, fn):
         import threading
 
         self._out, self._err = None, None
 
         def work():
             try:
-                self._out = fn.lower(*shapes).compile()
+                self._out = fn()
             except BaseException as e:  # re-raised by result(), in the caller's thread
                 self._err = e
 
-        self._thread = threading.Thread(target=work, name="jaxtyre-compile-ahead", daemon=True)
+        self._thread = threading.Thread(target=work, name="jaxtyre-background", daemon=True)
         self._thread.start()
 
     def result(self):
@@ -691,6 +690,11 @@ class CompileAhead:
         if self._err is not None:
             raise self._err
         return self._out
+
+
+def CompileAhead(fn, *shapes) -> Background:
+    """`fn.lower(*shapes).compile()` (a jitted `fn`, abstract `shapes`) in the background."""
+    return Background(lambda: fn.lower(*shapes).compile())
 
 
 def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e-3,
