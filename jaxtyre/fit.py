@@ -317,7 +317,7 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
     if opts.refine_steps > 0:  # the refinement's step compiles while the search runs
         smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True,
                                 with_exact=True, with_forces=True)
-        starts_shape = jax.ShapeDtypeStruct((opts.n_starts, space.dim), jnp.result_type(float))
+        starts_shape = jax.ShapeDtypeStruct((max(1, opts.n_starts), space.dim), jnp.result_type(float))
         step = CompileAhead(refine_step(smooth), starts_shape)
     # the held-out tests' solves compile (a first solve at the start) while the search runs too
     # (with parameters made as `validate` makes them: the same types, so its call finds the compiled solve)

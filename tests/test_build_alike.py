@@ -101,3 +101,20 @@ def test_different_durations_are_not_built_alike():
     scns = [BASE, dataclasses.replace(BASE, speed_kmh=20.0, duration=0.2)]
     bs = build_for_fit_alike(scns, ("k_vr",))
     assert stack_groups(bs) == [[0], [1]]
+
+
+def test_quarter_car_with_a_torque_step_built_alike_matches_built_apart():
+    """No cam is free (each test keeps its own effective road at its load), on the quarter car,
+    with a drive torque step that ends the quiet lead-in: the shared start is still exact."""
+    base = dataclasses.replace(BASE, rig="quarter-car", road="bump", torque=150.0, torque_time=0.1)
+    scns = [dataclasses.replace(base, speed_kmh=v, load=w) for v, w in ((15.0, 5000.0), (30.0, 4200.0))]
+    alike, apart = build_for_fit_alike(scns, ("k_vr", "c_vr")), [build_for_fit(s, ("k_vr", "c_vr")) for s in scns]
+    assert stack_groups(alike) == [[0, 1]]
+    ps = [b.params for b in alike]
+    stacked = solve_stacked(alike, jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *ps))
+    for k, (a, b) in enumerate(zip(alike, apart)):
+        tb = b()
+        assert bool(tb.ok) and float(np.ptp(np.asarray(tb.Fz))) > 100.0
+        assert rel(stacked.Fz[k], tb.Fz) < 1e-9
+        assert rel(stacked.Fx[k], tb.Fx) < 1e-9
+        assert rel(stacked.z_body[k], tb.z_body) < 1e-9
