@@ -52,7 +52,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .distributed import on_main
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
-from .model import solve_stacked, stack_groups
+from .model import solve_stacked, solve_stacked_flat, stack_groups
 from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
 
 PENALTY = 1.0e6
@@ -349,9 +349,34 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
                 out[i] = tests[i].at_samples(jax.tree_util.tree_map(lambda x: x[k], trs))
         return out
 
-    def f(u):
+    def params_of(t, u):
+        return in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision)
+
+    def simulated_population(U):
+        """`jax.vmap(simulated)(U)`, with each group of tests built alike as one flat batch of
+        `members x tests` solves (`model.solve_stacked_flat`) instead of a `vmap` over the tests
+        inside the `vmap` over the members: XLA's CPU code for two batch axes transposes between
+        them (71 transposes against 4 for the demo's solve) and ran 1.5x slower."""
+        n = U.shape[0]
+        ps = [jax.vmap(lambda u, t=t: params_of(t, u))(U) for t in tests]
+        out = [None] * len(tests)
+        for g in groups:
+            if len(g) == 1:
+                i = g[0]
+                out[i] = jax.vmap(lambda p, i=i: tests[i].forces(p, forward_mode, runs[i]))(ps[i])
+                continue
+            G = len(g)
+            flat = jax.tree_util.tree_map(lambda *x: jnp.stack(x, axis=1).reshape((n * G,) + x[0].shape[1:]),
+                                          *[ps[i] for i in g])
+            trs = solve_stacked_flat([runs[i] for i in g], flat, n, mode)
+            for k, i in enumerate(g):
+                tr = jax.tree_util.tree_map(lambda x: x.reshape((n, G) + x.shape[1:])[:, k], trs)
+                out[i] = jax.vmap(tests[i].at_samples)(tr)
+        return out
+
+    def combine(sims):
         total, total_exact, ok, forces = 0.0, 0.0, True, []
-        for t, (fx, fz, ok_t) in zip(tests, simulated(u)):
+        for t, (fx, fz, ok_t) in zip(tests, sims):
             total = total + loss(t.target, fx, fz, kind, smooth_tau)
             if with_exact:  # no tangents needed through the exact loss
                 total_exact = total_exact + loss(t.target, jax.lax.stop_gradient(fx), jax.lax.stop_gradient(fz), kind)
@@ -365,6 +390,12 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
             return out
         return out, (aux[0] if len(aux) == 1 else aux)
 
+    def f(u):
+        return combine(simulated(u))
+
+    if any(len(g) > 1 for g in groups):
+        # `population_evaluator` calls this instead of `jax.vmap(f)`: the same values
+        f.population = lambda U: jax.vmap(combine)(simulated_population(U))
     return f
 
 
@@ -399,8 +430,9 @@ def population_evaluator(objective: Callable, population: int):
     mesh = Mesh(np.array(used), ("pop",))
     sharded = NamedSharding(mesh, PartitionSpec("pop"))
 
+    batched = getattr(objective, "population", None) or jax.vmap(objective)  # make_objective's flat batches
     if procs == 1:
-        f = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=sharded)
+        f = jax.jit(batched, in_shardings=sharded, out_shardings=sharded)
 
         def evaluate(u):
             return f(jax.device_put(jnp.asarray(u), sharded))
@@ -418,7 +450,7 @@ def population_evaluator(objective: Callable, population: int):
         if "f" not in compiled:
             probe = jax.eval_shape(objective, jax.ShapeDtypeStruct(u.shape[1:], u.dtype))
             outs = (replicated, sharded) if isinstance(probe, tuple) else replicated
-            compiled["f"] = jax.jit(jax.vmap(objective), in_shardings=sharded, out_shardings=outs)
+            compiled["f"] = jax.jit(batched, in_shardings=sharded, out_shardings=outs)
         out = compiled["f"](jax.make_array_from_callback(u.shape, sharded, lambda idx: u[idx]))
         if isinstance(out, tuple):
             return np.asarray(out[0].addressable_data(0)), out[1]

@@ -45,6 +45,7 @@ from typing import Any, Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .constants import KMH
 from .simulate import Trace
@@ -214,6 +215,11 @@ class AbstractTyreModel(eqx.Module):
             raise ValueError(f"model {self.name} has no cam geometry to rebuild in the solve")
         return [self.build(s) for s in scns]
 
+    def solve_inputs(self, b: Built) -> Built:
+        """`b` with only what `solve(b, params, rig, mode)` reads (fields it never reads may be
+        None): `solve_stacked` batches no more than that. Default: `b` whole."""
+        return b
+
     def summary(self, b: Built) -> dict:
         """What `simulate`'s summary.json says of this model's build (parameters, solver ...)."""
         return {}
@@ -294,7 +300,7 @@ def solve_stacked(builts, params, mode: str = "reverse") -> Trace:
     is what sharing one `solver` object promises; each build brings its own leaves (rig:
     speed, load, start position; road; extra).
     """
-    builts = list(builts)
+    builts = [b.model.solve_inputs(b) for b in builts]
     ref = builts[0]
     treedef = jax.tree_util.tree_structure(ref)
     for b in builts[1:]:
@@ -307,6 +313,54 @@ def solve_stacked(builts, params, mode: str = "reverse") -> Trace:
         return b.model.solve(b, p, b.rig, mode)
 
     return jax.vmap(one)(leaves, params)
+
+
+def solve_stacked_flat(builts, params, n: int, mode: str = "reverse") -> Trace:
+    r"""`solve_stacked` for `n` members at once, as one flat batch: `params` has the leading axis
+    `n * len(builts)`, member-major (entry `m * len(builts) + k` is member `m` on build `k`), and
+    so has every leaf of the returned `Trace`.
+
+    A leaf that every build holds alike (the same road profile, say) is passed once, unbatched;
+    one that differs (speed, load, start, a per-load road) is tiled over the members. Tiling
+    copies it `n` times, so when that would exceed `FLAT_TILE_BYTES` the members are mapped
+    over `solve_stacked` instead (nested: the same values).
+    """
+    builts = [b.model.solve_inputs(b) for b in builts]
+    ref, G = builts[0], len(builts)
+    treedef = jax.tree_util.tree_structure(ref)
+    for b in builts[1:]:
+        if b.solver is not ref.solver or _leaf_sig(b) != _leaf_sig(ref):
+            raise ValueError("solve_stacked_flat: the builds do not share one solver and leaf shapes (stack_groups)")
+    columns = list(zip(*(jax.tree_util.tree_leaves(b) for b in builts)))
+    same = [all(_same_leaf(x, xs[0]) for x in xs[1:]) for xs in columns]
+    tiled = sum(int(np.prod(jnp.shape(xs[0]))) * jnp.result_type(xs[0]).itemsize
+                for xs, s in zip(columns, same) if not s) * n * G
+    if tiled > FLAT_TILE_BYTES:
+        p = jax.tree_util.tree_map(lambda x: x.reshape((n, G) + x.shape[1:]), params)
+        out = jax.vmap(lambda q: solve_stacked(builts, q, mode))(p)
+        return jax.tree_util.tree_map(lambda x: x.reshape((n * G,) + x.shape[2:]), out)
+    leaves = [jnp.asarray(xs[0]) if s else jnp.tile(jnp.stack([jnp.asarray(x) for x in xs]),
+                                                    (n,) + (1,) * jnp.ndim(xs[0]))
+              for xs, s in zip(columns, same)]
+
+    def one(ls, p):
+        b = jax.tree_util.tree_unflatten(treedef, ls)
+        return b.model.solve(b, p, b.rig, mode)
+
+    return jax.vmap(one, in_axes=([None if s else 0 for s in same], 0))(leaves, params)
+
+
+#: bytes of per-build leaves `solve_stacked_flat` may tile over the members (beyond: nested)
+FLAT_TILE_BYTES = 64 * 2**20
+
+
+def _same_leaf(a, b) -> bool:
+    if a is b:
+        return True
+    try:
+        return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+    except Exception:  # a traced leaf: not known to be the same
+        return False
 
 
 def modes(b: Built) -> dict[str, list[dict]]:

@@ -118,3 +118,31 @@ def test_quarter_car_with_a_torque_step_built_alike_matches_built_apart():
         assert rel(stacked.Fz[k], tb.Fz) < 1e-9
         assert rel(stacked.Fx[k], tb.Fx) < 1e-9
         assert rel(stacked.z_body[k], tb.z_body) < 1e-9
+
+
+def test_flat_population_batch_matches_the_nested_one(alike, monkeypatch):
+    """The population evaluator's flat `members x tests` batch (`solve_stacked_flat`) against the
+    objective mapped member by member (`jax.vmap(f)`: the tests as a `vmap` inside each member),
+    and the flat batch's fallback for leaves too large to tile."""
+    import jaxtyre.model as model
+    from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+
+    tests = []
+    for b in alike:
+        tr = b()
+        tests.append(build_test("t", b, np.asarray(tr.t), np.asarray(tr.Fx) + 5.0, np.asarray(tr.Fz) - 20.0))
+    base = alike[0].params
+    geometry = dict((n, (lo, hi)) for n, lo, hi in alike[0].model.geometry)
+    space = Space.make(base, FREE, geometry, check=alike[0].model.check_free,
+                       ratios=tyre_ratios(alike[0].scenario, base))
+    f = make_objective(tests, space, base, "both", with_forces=True)
+    U = np.clip(space.from_params(base) + 0.05 * np.random.default_rng(5).standard_normal((4, space.dim)), 0, 1)
+    nested_loss, nested_forces = jax.jit(jax.vmap(f))(U)
+    flat_loss, flat_forces = jax.jit(f.population)(U)
+    assert np.all(np.asarray(nested_loss) > 0)
+    np.testing.assert_allclose(np.asarray(flat_loss), np.asarray(nested_loss), rtol=1e-10)
+    for (fx1, fz1, ok1), (fx2, fz2, ok2) in zip(flat_forces, nested_forces):
+        assert rel(fz1, fz2) < 1e-12 and rel(fx1, fx2) < 1e-12 and np.array_equal(ok1, ok2)
+    monkeypatch.setattr(model, "FLAT_TILE_BYTES", 0)  # every differing leaf over the limit: nested inside
+    tiny_loss, _ = jax.jit(f.population)(U)
+    np.testing.assert_allclose(np.asarray(tiny_loss), np.asarray(nested_loss), rtol=1e-10)

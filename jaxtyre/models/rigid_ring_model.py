@@ -108,6 +108,12 @@ class RigidRingModel(AbstractTyreModel):
         # build cast to float32 (`identify.in_precision`) solves in float32 throughout
         return run(params, b.extra, road, rig)
 
+    def solve_inputs(self, b: Built) -> Built:
+        """`solve` reads neither the built parameters (the call's replace them) nor the feature
+        road, nor the effective road when the cams are rebuilt from the profile."""
+        return dataclasses.replace(b, params=None, feature_road=None,
+                                   road=None if b.solver.window is not None else b.road)
+
     def with_geometry(self, bounds: dict, p) -> "RigidRingModel":
         """This model with the cams `bounds` {name: (lower, upper)} rebuilt inside the solve."""
         return RigidRingModel(self.couplings, check_bounds(bounds, p))
