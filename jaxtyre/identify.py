@@ -495,7 +495,7 @@ def _init_state(es, params, algo, key, u0, evaluate, population, std0):
     if algo == "cma-es":
         return es.init(key, jnp.asarray(u0), params), 0
     pop = jnp.clip(u0 + std0 * jax.random.normal(key, (population, len(u0))), 0.0, 1.0)
-    return es.init(key, pop, evaluate(pop), params), population
+    return es.init(key, pop, np.asarray(evaluate(pop)), params), population  # NumPy: see `search`
 
 
 @dataclasses.dataclass
@@ -637,9 +637,11 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
             u, state = ask(k_ask, state, params)
             u = jnp.clip(u, 0.0, 1.0)
         fit, aux = _split_aux(evaluate(u))
-        if not designed:
-            state, _ = tell(k_tell, u, fit, state, params)
+        # the losses as NumPy: `tell` of the device-sharded losses would hand back a state
+        # replicated over the devices, and `ask` and `tell` would compile a second time for it
         fit_np = np.asarray(fit)
+        if not designed:
+            state, _ = tell(k_tell, u, fit_np, state, params)
         evaluations += population
         i = int(np.argmin(fit_np))
         improved = fit_np[i] < best_loss * (1.0 - stall_tol)
