@@ -120,12 +120,29 @@ def test_quarter_car_with_a_torque_step_built_alike_matches_built_apart():
         assert rel(stacked.z_body[k], tb.z_body) < 1e-9
 
 
-def test_flat_population_batch_matches_the_nested_one(alike, monkeypatch):
+@pytest.fixture(scope="module")
+def alike_no_cams(scenarios):
+    return build_for_fit_alike(scenarios, ("k_vr", "c_vr", "k_z"))
+
+
+def test_no_free_cams_alike_builds_cut_their_roads_and_match_apart(alike_no_cams, scenarios):
+    for a, s in zip(alike_no_cams, scenarios):
+        b = build_for_fit(s, ("k_vr", "c_vr", "k_z"))
+        # each test's own effective road (its cams at its load), cut to where any of them is not flat
+        assert a.road.w.shape[0] < b.road.w.shape[0] // 5
+        ta, tb = a(), b()
+        assert rel(ta.Fz, tb.Fz) < 1e-9 and rel(ta.Fx, tb.Fx) < 1e-9
+
+
+@pytest.mark.parametrize("which", ["cams free", "no cams"])
+def test_flat_population_batch_matches_the_nested_one(which, alike, alike_no_cams, monkeypatch):
     """The population evaluator's flat `members x tests` batch (`solve_stacked_flat`) against the
     objective mapped member by member (`jax.vmap(f)`: the tests as a `vmap` inside each member),
     and the flat batch's fallback for leaves too large to tile."""
     import jaxtyre.model as model
     from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+
+    alike, free = (alike, FREE) if which == "cams free" else (alike_no_cams, ("k_vr", "c_vr", "k_z"))
 
     tests = []
     for b in alike:
@@ -133,8 +150,8 @@ def test_flat_population_batch_matches_the_nested_one(alike, monkeypatch):
         tests.append(build_test("t", b, np.asarray(tr.t), np.asarray(tr.Fx) + 5.0, np.asarray(tr.Fz) - 20.0))
     base = alike[0].params
     geometry = dict((n, (lo, hi)) for n, lo, hi in alike[0].model.geometry)
-    space = Space.make(base, FREE, geometry, check=alike[0].model.check_free,
-                       ratios=tyre_ratios(alike[0].scenario, base))
+    space = Space.make(base, free, geometry or None, check=alike[0].model.check_free,
+                       ratios=tyre_ratios(alike[0].scenario, base) if geometry else None)
     f = make_objective(tests, space, base, "both", with_forces=True)
     U = np.clip(space.from_params(base) + 0.05 * np.random.default_rng(5).standard_normal((4, space.dim)), 0, 1)
     nested_loss, nested_forces = jax.jit(jax.vmap(f))(U)

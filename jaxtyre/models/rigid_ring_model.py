@@ -22,6 +22,7 @@ import dataclasses
 import diffrax
 import equinox as eqx
 import jax
+import numpy as np
 
 from ..model import AbstractTyreModel, Built
 from ..params import CAM_NAMES, PARAM_NAMES
@@ -217,7 +218,14 @@ class RigidRingModel(AbstractTyreModel):
             t_start = min([t_start] + [max(0.0, (x_w - float(b.rig.x_start)) / b.scenario.speed - QUIET_MARGIN)
                                        if b.scenario.speed > 0 else 0.0 for b in bs])
         solver = self._solver(b0.scenario, b0.rig, b0.solver.spec, window, t_start)
-        return [dataclasses.replace(b, t_start=t_start, solver=solver) for b in bs]
+        bs = [dataclasses.replace(b, t_start=t_start, solver=solver) for b in bs]
+        if window is None:  # the solve reads each test's own effective road: only where it is not flat
+            from ..road.envelope import EffectiveRoad
+
+            if all(type(b.road) is EffectiveRoad for b in bs):
+                lo, hi = _busy_range([b.road for b in bs])
+                bs = [dataclasses.replace(b, road=_crop(b.road, lo, hi)) for b in bs]
+        return bs
 
     def summary(self, b: Built) -> dict:
         out = {"removed_parameters": list(self.couplings.removed), "params": b.params.to_dict(),
@@ -255,3 +263,26 @@ class RigidRingModel(AbstractTyreModel):
         removed = set(self.couplings.removed)
         return tuple(n for n in COUPLING_NAMES if n not in removed)
 
+
+def _busy_range(roads, pad: int = 2) -> tuple[int, int]:
+    """Grid indices `lo .. hi` (end exclusive) outside which every one of `roads` (one grid) is flat:
+    the same height, zero slope and zero `dwdx`, with `pad` flat samples kept each side."""
+    busy = np.zeros(np.asarray(roads[0].w).shape, dtype=bool)
+    for r in roads:
+        w = np.asarray(r.w)
+        busy[1:] |= np.diff(w) != 0
+        busy[:-1] |= np.diff(w) != 0
+        busy |= (np.asarray(r.tan_beta) != 0) | (np.asarray(r.dwdx) != 0)
+    idx = np.flatnonzero(busy)
+    n = busy.size
+    if idx.size == 0:
+        return 0, min(2, n)
+    return max(0, int(idx[0]) - pad), min(n, int(idx[-1]) + 1 + pad)
+
+
+def _crop(road, lo: int, hi: int):
+    """`road` (an `EffectiveRoad`) cut to its grid samples `lo .. hi`: the same values everywhere,
+    since outside its table the road holds its end values with `dwdx` 0 (`EffectiveRoad`), and
+    the cut keeps flat samples at both ends (`_busy_range`)."""
+    return type(road)(road.x0 + lo * road.dx, road.dx, road.w[lo:hi], road.tan_beta[lo:hi], road.dwdx[lo:hi],
+                      road.x_ref)
