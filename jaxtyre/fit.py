@@ -445,7 +445,7 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
     measurements = list(measurements)
     if not measurements:
         raise ValueError("measurements: at least one Measurement is needed")
-    tests = []
+    scns, owns = [], []
     for i, m in enumerate(measurements):
         if not isinstance(m, Measurement):
             raise ValueError(f"measurements[{i}] is a {type(m).__name__}, not a jaxtyre.Measurement")
@@ -454,11 +454,16 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
             own["speed"] = m.speed_kmh
         if m.load is not None:
             own["load"] = m.load
-        scn = test_scenario(b.scenario, m.t, own, f"measurements[{i}] ({m.name})")
-        unknown_to_b = set(free or ()) - set(b.model.param_names())  # e.g. cams b was built without
-        same = scn == b.scenario and not unknown_to_b
-        bm = b if same else build_for_fit(scn, tuple(free) if free is not None else b.model.default_free(), bounds)
-        tests.append(build_test(m.name, bm, m.t, m.Fx, m.Fz, own.get("steady")))
+        scns.append(test_scenario(b.scenario, m.t, own, f"measurements[{i}] ({m.name})"))
+        owns.append(own)
+    unknown_to_b = set(free or ()) - set(b.model.param_names())  # e.g. cams b was built without
+    names = tuple(free) if free is not None else b.model.default_free()
+    # `b` itself where a test is its scenario; the others (several speeds and loads) built alike
+    same = [s == b.scenario and not unknown_to_b for s in scns]
+    others = iter(build_for_fit_alike([s for s, x in zip(scns, same) if not x], names, bounds))
+    builts = [b if x else next(others) for x in same]
+    tests = [build_test(m.name, bm, m.t, m.Fx, m.Fz, own.get("steady"))
+             for m, bm, own in zip(measurements, builts, owns)]
     free = tuple(b.model.default_free() if free is None else free)
     opts = FitOptions(measured=tuple(m.name for m in measurements), scenario=b.scenario, free=free, bounds=bounds,
                       population=population, generations=generations, refine_steps=refine_steps, seed=seed,

@@ -163,3 +163,22 @@ def test_flat_population_batch_matches_the_nested_one(which, alike, alike_no_cam
     monkeypatch.setattr(model, "FLAT_TILE_BYTES", 0)  # every differing leaf over the limit: nested inside
     tiny_loss, _ = jax.jit(f.population)(U)
     np.testing.assert_allclose(np.asarray(tiny_loss), np.asarray(nested_loss), rtol=1e-10)
+
+
+def test_python_fit_builds_its_other_tests_alike(apart):
+    """`jaxtyre.fit` with measurements at other speeds and loads than `b`: they are built alike
+    and solved as one batch; its start's loss equals the loss of the tests built apart."""
+    b = jt.build(BASE)  # 10 km/h, the scenario's load: no measurement below is at b's scenario
+    ms = []
+    for a in apart[1:]:
+        tr = a()
+        ms.append(jt.Measurement(np.asarray(tr.t), np.asarray(tr.Fx) + 5.0, np.asarray(tr.Fz) - 20.0,
+                                 speed_kmh=a.scenario.speed_kmh, load=a.scenario.load))
+    free = ("k_vr", "c_vr", "k_z")
+    res = jt.fit(b, ms, free=free, population=4, generations=0, refine_steps=0, seed=0)
+    tests = [build_test("t", bb, np.asarray(m.t), np.asarray(m.Fx), np.asarray(m.Fz))
+             for bb, m in zip([build_for_fit(a.scenario, free) for a in apart[1:]], ms)]
+    space = Space.make(b.params, free)
+    expected = float(jax.jit(make_objective(tests, space, b.params, "both"))(space.from_params(b.params)))
+    assert res.loss_initial > 0.0
+    assert abs(res.loss_initial - expected) <= 1e-8 * expected
