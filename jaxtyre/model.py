@@ -300,19 +300,26 @@ def solve_stacked(builts, params, mode: str = "reverse") -> Trace:
     is what sharing one `solver` object promises; each build brings its own leaves (rig:
     speed, load, start position; road; extra).
     """
+    builts, one = _stackable(builts, mode)
+    leaves = [jnp.stack([jnp.asarray(x) for x in xs]) for xs in zip(*(jax.tree_util.tree_leaves(b) for b in builts))]
+    return jax.vmap(one)(leaves, params)
+
+
+def _stackable(builts, mode: str):
+    """The builds as their solves read them (`solve_inputs`), checked to share one solver and
+    leaf shapes, and `one(leaves, params) -> Trace`: the first build's statics with `leaves`."""
     builts = [b.model.solve_inputs(b) for b in builts]
     ref = builts[0]
     treedef = jax.tree_util.tree_structure(ref)
     for b in builts[1:]:
         if b.solver is not ref.solver or _leaf_sig(b) != _leaf_sig(ref):
             raise ValueError("solve_stacked: the builds do not share one solver and leaf shapes (stack_groups)")
-    leaves = [jnp.stack([jnp.asarray(x) for x in xs]) for xs in zip(*(jax.tree_util.tree_leaves(b) for b in builts))]
 
     def one(ls, p):
         b = jax.tree_util.tree_unflatten(treedef, ls)
         return b.model.solve(b, p, b.rig, mode)
 
-    return jax.vmap(one)(leaves, params)
+    return builts, one
 
 
 def solve_stacked_flat(builts, params, n: int, mode: str = "reverse") -> Trace:
@@ -325,12 +332,8 @@ def solve_stacked_flat(builts, params, n: int, mode: str = "reverse") -> Trace:
     copies it `n` times, so when that would exceed `FLAT_TILE_BYTES` the members are mapped
     over `solve_stacked` instead (nested: the same values).
     """
-    builts = [b.model.solve_inputs(b) for b in builts]
-    ref, G = builts[0], len(builts)
-    treedef = jax.tree_util.tree_structure(ref)
-    for b in builts[1:]:
-        if b.solver is not ref.solver or _leaf_sig(b) != _leaf_sig(ref):
-            raise ValueError("solve_stacked_flat: the builds do not share one solver and leaf shapes (stack_groups)")
+    builts, one = _stackable(builts, mode)
+    G = len(builts)
     columns = list(zip(*(jax.tree_util.tree_leaves(b) for b in builts)))
     same = [all(_same_leaf(x, xs[0]) for x in xs[1:]) for xs in columns]
     tiled = sum(int(np.prod(jnp.shape(xs[0]))) * jnp.result_type(xs[0]).itemsize
@@ -342,11 +345,6 @@ def solve_stacked_flat(builts, params, n: int, mode: str = "reverse") -> Trace:
     leaves = [jnp.asarray(xs[0]) if s else jnp.tile(jnp.stack([jnp.asarray(x) for x in xs]),
                                                     (n,) + (1,) * jnp.ndim(xs[0]))
               for xs, s in zip(columns, same)]
-
-    def one(ls, p):
-        b = jax.tree_util.tree_unflatten(treedef, ls)
-        return b.model.solve(b, p, b.rig, mode)
-
     return jax.vmap(one, in_axes=([None if s else 0 for s in same], 0))(leaves, params)
 
 
