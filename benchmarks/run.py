@@ -26,6 +26,13 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
   BDF (the implicit ones with the exact Jacobian by `jax.jacfwd`) are tried at rtol 1e-6,
   atol 1e-9 on frey_ps2; the fastest is timed one parameter set at a time on population
   members (median of `--scipy-runs`).
+- **ratio** (`ratio_vs_scipy`): measured side by side, `--ratio-rounds` (default 6) rounds of
+  one call of the compiled population followed by one scipy simulation (the parameter sets in
+  turn); the median of the rounds' ratios `population x t_scipy / t_jax`, with the lowest
+  round (`ratio_vs_scipy_min`, the "never below" check) and the ratio of the two throughputs
+  measured apart (`ratio_vs_scipy_separate`, the definition before 2026-12-25). This machine's
+  speed drifts by up to 2x within a run (the speed probe at the start and the end), and the
+  two halves of a round are seconds apart.
 - **accuracy** (`peak_force_rel_err`): max over (max Fz, min Fx, max Fx) of the relative
   difference between member 0 of the measured jaxtyre batch and adaptive Tsit5 at
   rtol 1e-10 (`solver_choice.REF_SOLVER`, integrated from t = 0); the same for scipy.
@@ -227,8 +234,9 @@ def shard(tree_pop, tree_rep):
             jax.device_put(tree_rep, NamedSharding(mesh, PartitionSpec())))
 
 
-def time_batched(fn, args, repeats=2):
-    """AOT-compile the jitted `fn` on `args`; then `repeats` timed calls. Returns (out, compile_s, times)."""
+def time_batched(fn, args, repeats=2, keep=False):
+    """AOT-compile the jitted `fn` on `args`; then `repeats` timed calls. Returns (out, compile_s, times)
+    (and the compiled function, with `keep`)."""
     import jax
 
     t0 = time.perf_counter()
@@ -239,12 +247,35 @@ def time_batched(fn, args, repeats=2):
         t0 = time.perf_counter()
         out = jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - t0)
-    return out, c, times
+    return (out, c, times, compiled) if keep else (out, c, times)
 
 
-def jax_throughput(b, n, repeats=2, run=None):
+def interleaved_ratio(call_jax, n, scipy_calls, rounds):
+    """`ratio_vs_scipy` measured side by side: `rounds` rounds of one call of the compiled
+    population (`n` members) followed by one scipy simulation (`scipy_calls[k % len]`, each a
+    parameter set of its own). Each round's ratio is `n t_scipy / t_jax`; both halves of a
+    round run within a second or two of each other, so a machine that slows down or speeds
+    up between the two measurements (this one drifts by up to 2x within a run) moves both.
+    Returns the rounds and the median, min and max of their ratios."""
+    import numpy as np
+
+    rows = []
+    for k in range(rounds):
+        t0 = time.perf_counter()
+        call_jax()
+        t_jax = time.perf_counter() - t0
+        t_sp = scipy_calls[k % len(scipy_calls)]()
+        rows.append({"jax_wall_s": t_jax, "scipy_wall_s": t_sp, "ratio": n * t_sp / t_jax})
+    r = [row["ratio"] for row in rows]
+    return {"rounds": rows, "population": n, "ratio_median": float(np.median(r)), "ratio_min": float(min(r)),
+            "ratio_max": float(max(r)), "jax_sims_per_s_median": float(np.median([n / x["jax_wall_s"] for x in rows])),
+            "scipy_sims_per_s_median": float(np.median([1.0 / x["scipy_wall_s"] for x in rows]))}
+
+
+def jax_throughput(b, n, repeats=2, run=None, keep=False):
     """sims/s of the vmapped, sharded production simulation over `n` members (`run`: another solve
-    of the same signature, e.g. the same test with another solver)."""
+    of the same signature, e.g. the same test with another solver). With `keep`, also a
+    function that calls the compiled population once more (for `interleaved_ratio`)."""
     import jax
     import numpy as np
 
@@ -254,10 +285,13 @@ def jax_throughput(b, n, repeats=2, run=None):
     P, road = shard(make_population(b, n), b.road)
     fv = jax.jit(jax.vmap(b.run if run is None else run, in_axes=(0, None, None)))
     la, meter = loadavg(), CpuMeter()
-    tr, c, times = time_batched(fv, (P, None, road), repeats)
-    return {"population": n, "devices": n_dev, "compile_s": c, "wall_s": times,
-            "sims_per_s": n / min(times), "ok_fraction": float(np.mean(np.asarray(tr.ok))),
-            "loadavg_before": la, "cpu": meter.read(), "peak_rss_mb_so_far": rss_mb()}, tr
+    tr, c, times, compiled = time_batched(fv, (P, None, road), repeats, keep=True)
+    res = {"population": n, "devices": n_dev, "compile_s": c, "wall_s": times,
+           "sims_per_s": n / min(times), "ok_fraction": float(np.mean(np.asarray(tr.ok))),
+           "loadavg_before": la, "cpu": meter.read(), "peak_rss_mb_so_far": rss_mb()}
+    if keep:
+        return res, tr, lambda: jax.block_until_ready(compiled(P, None, road))
+    return res, tr
 
 
 def reference(b):
@@ -705,6 +739,8 @@ def main():
                     help="split the CPU into N XLA devices (default: one per core, as `jaxtyre fit`; XLA_FLAGS respected)")
     ap.add_argument("--repeats", type=int, default=2, help="timed calls after compile (best is kept)")
     ap.add_argument("--scipy-runs", type=int, default=3, help="timed scipy simulations (median)")
+    ap.add_argument("--ratio-rounds", type=int, default=6,
+                    help="alternating rounds (one population call, one scipy simulation) for ratio_vs_scipy")
     ap.add_argument("--scipy-methods", nargs="+", default=list(SCIPY_METHODS))
     ap.add_argument("--skip-fit", action="store_true")
     ap.add_argument("--fit-population", type=int, default=256)
@@ -782,7 +818,7 @@ def main():
     scn = b.scenario
 
     # ---- jaxtyre: the production population path ---------------------------------------
-    jx, tr = jax_throughput(b, a.population, a.repeats)
+    jx, tr, call_jax = jax_throughput(b, a.population, a.repeats, keep=True)
     print(f"jaxtyre: population {a.population} on {jx['devices']} device(s): compile {jx['compile_s']:.1f} s, "
           f"runs {', '.join(f'{t:.2f}' for t in jx['wall_s'])} s -> {jx['sims_per_s']:.1f} sims/s "
           f"(ok {jx['ok_fraction']:.1%}; other jobs {jx['cpu'].get('other_jobs_cores', float('nan')):.2f} cores)",
@@ -840,19 +876,28 @@ def main():
     ok_methods = {m: v for m, v in methods.items() if v["success"]}
     best = min(ok_methods, key=lambda m: ok_methods[m]["wall_s"])
     P = make_population(b, max(a.scipy_runs + 1, 2))
-    runs = []
+    runs, set_fns = [], []
     for k in range(a.scipy_runs):  # members 1..k: other parameter sets of the same distribution
         pk = jax.tree_util.tree_map(lambda x: x[k + 1], P)
-        _, _, info = sp.simulate(sp.functions(pk), best)
+        set_fns.append(sp.functions(pk))
+        _, _, info = sp.simulate(set_fns[-1], best)
         runs.append(info)
     scipy_wall = float(np.median([r["wall_s"] for r in runs]))
     scipy_cpu = scipy_meter.read()
     scipy_sps = 1.0 / scipy_wall
-    ratio = jx["sims_per_s"] / scipy_sps
+    ratio_separate = jx["sims_per_s"] / scipy_sps
     print(f"scipy {best}: median {scipy_wall:.2f} s per simulation over {len(runs)} parameter sets -> "
-          f"{scipy_sps:.3f} sims/s; ratio {ratio:.0f}x (RHS call from NumPy {sp.rhs_call_us:.0f} us, of which "
-          f"dispatch floor {sp.dispatch_floor_us:.0f} us; jit per parameter set "
+          f"{scipy_sps:.3f} sims/s; ratio {ratio_separate:.0f}x measured apart (RHS call from NumPy "
+          f"{sp.rhs_call_us:.0f} us, of which dispatch floor {sp.dispatch_floor_us:.0f} us; jit per parameter set "
           f"{np.median(sp.compile_s):.2f} s, not timed)", flush=True)
+    # the headline ratio: jaxtyre and scipy alternating, one round after another (see interleaved_ratio)
+    inter = interleaved_ratio(call_jax, a.population,
+                              [lambda f=f: sp.simulate(f, best)[2]["wall_s"] for f in set_fns], a.ratio_rounds)
+    ratio = inter["ratio_median"]
+    print(f"side by side, {a.ratio_rounds} alternating rounds (population {a.population}, then one scipy "
+          f"simulation): ratio median {ratio:.0f}x, min {inter['ratio_min']:.0f}, max {inter['ratio_max']:.0f} "
+          f"(jaxtyre median {inter['jax_sims_per_s_median']:.0f} sims/s, scipy {inter['scipy_sims_per_s_median']:.3f})",
+          flush=True)
 
     # ---- the same path (same device count) in fresh processes: how much it varies ----------------
     spread = None
@@ -978,7 +1023,10 @@ def main():
     result = {
         "jax_sims_per_s": jx["sims_per_s"],
         "scipy_sims_per_s": scipy_sps,
-        "ratio_vs_scipy": ratio,
+        "ratio_vs_scipy": ratio,  # median of the alternating rounds (interleaved_ratio)
+        "ratio_vs_scipy_min": inter["ratio_min"],  # the lowest round
+        "ratio_vs_scipy_separate": ratio_separate,  # jax_sims_per_s / scipy_sims_per_s, measured apart
+        "ratio_rounds": inter,
         "peak_force_rel_err": err_jax,
         "scipy_peak_force_rel_err": methods[best]["peak_force_rel_err"],
         "fit_wall_s": fit["fit_wall_s"] if fit else None,
@@ -1024,7 +1072,7 @@ def main():
     status = {
         "ratio_vs_scipy_ge_3000_and_err_le_0.005": bool(ratio >= TARGETS["ratio_vs_scipy"]
                                                          and err_jax <= TARGETS["peak_force_rel_err"]),
-        "ratio_vs_scipy_ge_2000": bool(ratio >= TARGETS["ratio_vs_scipy_floor"]),
+        "ratio_vs_scipy_ge_2000": bool(inter["ratio_min"] >= TARGETS["ratio_vs_scipy_floor"]),  # every round
         "fit_wall_s_le_30": None if fit is None else bool(fit["fit_wall_s"] <= TARGETS["fit_wall_s"]),
         "demo_wall_s_le_60": None if demo is None else bool(demo["demo_wall_s"] <= TARGETS["demo_wall_s"]),
         "flexring_rtf_le_0.25": None if flex is None else bool(flex["flexring_rtf"] <= TARGETS["flexring_rtf"]),
@@ -1046,8 +1094,10 @@ def main():
     rows = [
         ("jax_sims_per_s", g(jx["sims_per_s"], "{:.1f}"), f"population {a.population}, {jx['devices']} device(s)"),
         ("scipy_sims_per_s", g(scipy_sps, "{:.3f}"), f"solve_ivp {best}, rtol {SCIPY_RTOL:g}, median of {len(runs)}"),
-        ("ratio_vs_scipy", g(ratio, "{:.0f}"), f"target >= {TARGETS['ratio_vs_scipy']:g} "
-                                               f"(never below {TARGETS['ratio_vs_scipy_floor']:g})"),
+        ("ratio_vs_scipy", g(ratio, "{:.0f}"), f"median of {a.ratio_rounds} alternating rounds (min "
+                                               f"{inter['ratio_min']:.0f}, max {inter['ratio_max']:.0f}; measured apart "
+                                               f"{ratio_separate:.0f}); target >= {TARGETS['ratio_vs_scipy']:g} "
+                                               f"(no round below {TARGETS['ratio_vs_scipy_floor']:g})"),
         ("fraction of the arithmetic limit", g(arith.get("fraction_of_limit"), "{:.1%}"),
          f"{cost['flops_per_step']:.0f} flop/step (XLA), limit {g(arith.get('limit_sims_per_s'), '{:.0f}')} sims/s"),
         ("previous default: fixed Tsit5", g(tsit5 and tsit5["sims_per_s"], "{:.1f}"),
