@@ -11,8 +11,11 @@ res = jt.fit(b, [jt.Measurement(t, Fx, Fz)], free=["k_z", "k_vr"], population=16
 jt.modes(b)
 ```
 
-Float64 is switched on at import (stiffnesses span 1 to 1e8 and the identification loss
-compares forces of order 1e3 N to within 1e-3 N); that is the only thing importing does.
+Importing does three things, all for JAX's settings: float64 is switched on (stiffnesses
+span 1 to 1e8 and the identification loss compares forces of order 1e3 N to within 1e-3 N),
+Equinox's runtime errors become NaN (`EQX_ON_ERROR=nan`, unless set), and on an AVX-512 CPU
+XLA is asked for 512-bit vectors (`jaxtyre.cpu.prefer_wide_vectors`: a population runs
+1.2-1.3x faster, with bitwise the same forces; unless `XLA_FLAGS` sets a width already).
 """
 
 import os as _os
@@ -21,6 +24,10 @@ import os as _os
 # program with host callbacks in the persistent compilation cache; as NaN they cost
 # nothing and every failure shows up as a non-finite (hence rejected) trace anyway.
 _os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+from .cpu import prefer_wide_vectors as _prefer_wide_vectors  # noqa: E402
+
+_prefer_wide_vectors()  # before JAX's CPU backend starts (see jaxtyre.cpu)
 
 import jax as _jax  # noqa: E402
 

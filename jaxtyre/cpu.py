@@ -1,4 +1,20 @@
-r"""The XLA CPU client's thread pool for a single simulation: one thread.
+r"""The XLA CPU client: one thread for a single simulation, 512-bit vectors where the CPU has them.
+
+## Wide vectors
+
+`prefer_wide_vectors()` (run when `jaxtyre` is imported) asks XLA's CPU code generator for
+512-bit vectors (`--xla_cpu_prefer_vector_width=512` in `XLA_FLAGS`; XLA's default is 256)
+on a CPU with AVX-512 (`avx512f` in `/proc/cpuinfo`). A vmapped population is elementwise
+arithmetic over the members, and each step's ~50 XLA kernels then take half the loop
+iterations. On this project's 2-core AMD EPYC (AVX-512), the population of cleat runs
+(`make bench`'s test, one XLA device per core) ran 1.17x faster at 256 members, 1.35x at
+1024 and 1.37x at 2048 (medians of 8 pairs), compiled in the same time and gave bitwise the
+same forces (`benchmarks/vector_width.py`, both widths compiled in one process and called in
+turn; `docs/results/vector_width.json`). It must be in `XLA_FLAGS` before JAX's CPU backend starts;
+a width the user already set there is kept (`--xla_cpu_prefer_vector_width=256` restores
+XLA's default).
+
+## One thread for a single simulation
 
 A single simulation (one scenario, not a vmapped population) is a loop of about a hundred
 tiny XLA kernels a step (the flexible ring's 83), bound by their latency. JAX's CPU client
@@ -19,6 +35,32 @@ want the opposite (one XLA CPU device per core, `fit.default_cpu_devices`), so o
 from __future__ import annotations
 
 import os
+
+#: the XLA flag `prefer_wide_vectors` adds
+WIDE_VECTORS_FLAG = "--xla_cpu_prefer_vector_width=512"
+
+
+def has_avx512(cpuinfo: str = "/proc/cpuinfo") -> bool:
+    """Whether the CPU has AVX-512 (Linux: the `avx512f` flag; False where it cannot be read)."""
+    try:
+        with open(cpuinfo) as fh:
+            for line in fh:
+                if line.startswith("flags"):
+                    return "avx512f" in line.split()
+    except OSError:
+        pass
+    return False
+
+
+def prefer_wide_vectors(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> bool:
+    """Add `WIDE_VECTORS_FLAG` to `XLA_FLAGS` on an AVX-512 CPU (see the module docstring);
+    True if it did. Leaves `XLA_FLAGS` alone when it already sets a vector width. Takes
+    effect only if JAX's CPU backend has not started yet (`import jaxtyre` calls it first)."""
+    flags = environ.get("XLA_FLAGS", "")
+    if "xla_cpu_prefer_vector_width" in flags or not has_avx512(cpuinfo):
+        return False
+    environ["XLA_FLAGS"] = (flags + " " + WIDE_VECTORS_FLAG).strip()
+    return True
 
 
 def one_thread() -> bool:

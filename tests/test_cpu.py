@@ -36,3 +36,52 @@ def test_one_thread_pool_and_the_affinity_given_back():
         assert r["applied"] is True and r["xla_threads"] <= 1, r
     else:
         assert r["applied"] is False, r
+
+
+# ----------------------------------------------------------------------------- wide vectors
+
+def _cpuinfo(tmp_path, flags):
+    p = tmp_path / "cpuinfo"
+    p.write_text(f"processor\t: 0\nvendor_id\t: AuthenticAMD\nflags\t\t: {flags}\n\nprocessor\t: 1\n")
+    return str(p)
+
+
+def test_prefer_wide_vectors_rule(tmp_path):
+    from jaxtyre.cpu import WIDE_VECTORS_FLAG, prefer_wide_vectors
+
+    wide, narrow = _cpuinfo(tmp_path, "fpu sse2 avx2 avx512f avx512dq"), str(tmp_path / "none")
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    assert prefer_wide_vectors(env, wide) is True
+    assert env["XLA_FLAGS"] == "--xla_force_host_platform_device_count=2 " + WIDE_VECTORS_FLAG
+    assert prefer_wide_vectors(env, wide) is False  # once only: the width is now set
+    env = {}
+    assert prefer_wide_vectors(env, wide) is True and env["XLA_FLAGS"] == WIDE_VECTORS_FLAG
+    user = {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}  # the user's width is kept
+    assert prefer_wide_vectors(user, wide) is False and user["XLA_FLAGS"] == "--xla_cpu_prefer_vector_width=256"
+    for info in (_cpuinfo(tmp_path, "fpu sse2 avx2 avx512_vnni"), narrow):  # no avx512f / no cpuinfo
+        env = {}
+        assert prefer_wide_vectors(env, info) is False and env == {}
+
+
+def test_vector_width_does_not_change_the_forces():
+    """The population compiled at XLA's default width (256 bits) and at 512: the same forces.
+    Elementwise IEEE arithmetic does not depend on how many lanes carry it."""
+    import jax
+    import numpy as np
+
+    import jaxtyre as jt
+
+    b = jt.build(jt.Scenario(duration=0.12, sample_rate=1000.0))
+    from jaxtyre.params import COUPLING_NAMES
+
+    k = np.array([0.8, 1.0, 1.25])  # three members: the couplings scaled together
+    P = jax.tree_util.tree_map(lambda x: jax.numpy.stack([x] * 3), b.params)
+    P = P.replace(**{n: float(getattr(b.params, n)) * k for n in COUPLING_NAMES})
+    fv = jax.jit(jax.vmap(b.run, in_axes=(0, None, None)))
+    out = {w: fv.lower(P, None, b.road).compile({"xla_cpu_prefer_vector_width": str(w)})(P, None, b.road)
+           for w in (256, 512)}
+    scale = float(np.max(np.abs(np.asarray(out[256].Fz))))
+    assert bool(np.all(np.asarray(out[256].ok)))
+    for f in ("Fx", "Fz"):
+        np.testing.assert_allclose(np.asarray(getattr(out[512], f)), np.asarray(getattr(out[256], f)),
+                                   rtol=0, atol=1e-9 * scale)
