@@ -514,6 +514,16 @@ def _strong(tree):
                                   if isinstance(x, (jax.Array, np.ndarray, float, int)) else x, tree)
 
 
+def _ask_in_bounds(es):
+    """`es.ask` and the clip of its members to the bounds [0, 1] as one jitted function (an
+    eager clip outside it compiled twice in every fit)."""
+    def ask(key, state, params):
+        u, state = es.ask(key, state, params)
+        return jnp.clip(u, 0.0, 1.0), state
+
+    return jax.jit(ask)
+
+
 def _split_aux(out):
     return out if isinstance(out, tuple) else (out, None)
 
@@ -598,7 +608,7 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
 
     dim = len(u0)
     es, params = _make_es(algo, population, dim, std0)
-    ask, tell = jax.jit(es.ask), jax.jit(es.tell)
+    ask, tell = _ask_in_bounds(es), jax.jit(es.tell)
     key = jax.random.PRNGKey(seed)
     state, evaluations = _init_state(es, params, algo, jax.random.fold_in(key, 10**6), jnp.asarray(u0),
                                      lambda u: _split_aux(evaluate(u))[0], population, std0)
@@ -635,7 +645,6 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
             u = jnp.asarray(u)
         else:
             u, state = ask(k_ask, state, params)
-            u = jnp.clip(u, 0.0, 1.0)
         fit, aux = _split_aux(evaluate(u))
         # the losses as NumPy: `tell` of the device-sharded losses would hand back a state
         # replicated over the devices, and `ask` and `tell` would compile a second time for it
@@ -645,8 +654,8 @@ def search(evaluate, u0, population: int, generations: int, seed: int, algo: str
         evaluations += population
         i = int(np.argmin(fit_np))
         improved = fit_np[i] < best_loss * (1.0 - stall_tol)
-        if fit_np[i] < best_loss:
-            best_loss, best_u = float(fit_np[i]), np.asarray(u[i])
+        if fit_np[i] < best_loss:  # (NumPy indexing: an indexed JAX array would compile a gather)
+            best_loss, best_u = float(fit_np[i]), np.asarray(u)[i]
             best_aux = None if aux is None else member(evaluate, aux, i)
         since = 0 if improved or designed else since + 1
         if designed and g == design - 1:  # the design is over: the strategy starts at its best
@@ -786,12 +795,12 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         exact, forces = aux if isinstance(aux, tuple) else (aux, None)
         exact = np.asarray(exact)
         i = int(np.argmin(exact))
-        if exact[i] < best_exact:
-            best_exact, best_u = float(exact[i]), np.asarray(u[i])
+        if exact[i] < best_exact:  # NumPy indexing: no gather to compile
+            best_exact, best_u = float(exact[i]), np.asarray(u)[i]
             best_aux = None if forces is None else jax.tree_util.tree_map(lambda x: np.asarray(x)[i], forces)
         if k == steps:
             break
-        smooth = float(jnp.min(val))
+        smooth = float(np.min(np.asarray(val)))
         history.append([k, smooth])
         if smooth < best_smooth * (1.0 - tol):
             best_smooth, since = smooth, 0
