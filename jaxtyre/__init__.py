@@ -15,7 +15,7 @@ Importing does three things, all for JAX's settings: float64 is switched on (sti
 span 1 to 1e8 and the identification loss compares forces of order 1e3 N to within 1e-3 N),
 Equinox's runtime errors become NaN (`EQX_ON_ERROR=nan`, unless set), and on an AVX-512 CPU
 XLA is asked for 512-bit vectors (`jaxtyre.cpu.prefer_wide_vectors`: a population runs
-1.2-1.3x faster, with bitwise the same forces; unless `XLA_FLAGS` sets a width already).
+1.2-1.4x faster, with bitwise the same forces; unless `XLA_FLAGS` sets a width already).
 """
 
 import os as _os
