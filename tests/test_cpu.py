@@ -70,10 +70,9 @@ def test_vector_width_does_not_change_the_forces():
     import numpy as np
 
     import jaxtyre as jt
-
-    b = jt.build(jt.Scenario(duration=0.12, sample_rate=1000.0))
     from jaxtyre.params import COUPLING_NAMES
 
+    b = jt.build(jt.Scenario(duration=0.12, sample_rate=1000.0))
     k = np.array([0.8, 1.0, 1.25])  # three members: the couplings scaled together
     P = jax.tree_util.tree_map(lambda x: jax.numpy.stack([x] * 3), b.params)
     P = P.replace(**{n: float(getattr(b.params, n)) * k for n in COUPLING_NAMES})
