@@ -52,6 +52,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .distributed import on_main
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
+from .batching import same_leaf, varies
 from .model import solve_stacked, solve_stacked_flat, stack_groups
 from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
 
@@ -352,23 +353,51 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
     def params_of(t, u):
         return in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision)
 
+    # which parameters the members' coordinates reach (the free ones, and what the geometry ratios
+    # rebuild): the others are each test's own constants, passed once instead of once per member
+    n_u = len(space.names)
+    varying = [varies(lambda u, t=t: params_of(t, u), jnp.zeros(n_u)) for t in tests]
+    with jax.ensure_compile_time_eval():
+        fixed = [params_of(t, jnp.zeros(n_u)) for t in tests]  # only the leaves that do not vary are used
+
+    def flat_params(g, n, U):
+        """Group `g`'s parameters as one flat batch of `n x len(g)` members (member-major) and its
+        `in_axes`: a leaf that varies in any test is batched; a constant one is passed once when the
+        tests hold it alike, and tiled over the members when they do not (a load-dependent one)."""
+        G = len(g)
+        ps = [jax.vmap(lambda u, t=tests[i]: params_of(t, u))(U) for i in g]
+        treedef = jax.tree_util.tree_structure(ps[0])
+        columns = zip(*(jax.tree_util.tree_leaves(p) for p in ps))
+        consts = zip(*(jax.tree_util.tree_leaves(fixed[i]) for i in g))
+        flags = zip(*(jax.tree_util.tree_leaves(varying[i]) for i in g))
+        leaves, axes = [], []
+        for col, const, flag in zip(columns, consts, flags):
+            if any(flag):
+                leaf, axis = jnp.stack(col, axis=1).reshape((n * G,) + col[0].shape[1:]), 0
+            elif all(same_leaf(c, const[0]) for c in const[1:]):
+                leaf, axis = const[0], None
+            else:
+                leaf, axis = jnp.tile(jnp.stack(const), (n,) + (1,) * jnp.ndim(const[0])), 0
+            leaves.append(leaf)
+            axes.append(axis)
+        return jax.tree_util.tree_unflatten(treedef, leaves), jax.tree_util.tree_unflatten(treedef, axes)
+
     def simulated_population(U):
         """`jax.vmap(simulated)(U)`, with each group of tests built alike as one flat batch of
         `members x tests` solves (`model.solve_stacked_flat`) instead of a `vmap` over the tests
         inside the `vmap` over the members: XLA's CPU code for two batch axes transposes between
-        them (71 transposes against 4 for the demo's solve) and ran 1.5x slower."""
+        them (71 transposes against 4 for the demo's solve) and ran 1.5x slower. The parameters
+        that no member's coordinates reach go in once (`flat_params`, `jaxtyre.batching`)."""
         n = U.shape[0]
-        ps = [jax.vmap(lambda u, t=t: params_of(t, u))(U) for t in tests]
         out = [None] * len(tests)
         for g in groups:
-            if len(g) == 1:
+            if len(g) == 1:  # under vmap, what does not depend on u stays unbatched by itself
                 i = g[0]
-                out[i] = jax.vmap(lambda p, i=i: tests[i].forces(p, forward_mode, runs[i]))(ps[i])
+                out[i] = jax.vmap(lambda u, i=i: tests[i].forces(params_of(tests[i], u), forward_mode, runs[i]))(U)
                 continue
             G = len(g)
-            flat = jax.tree_util.tree_map(lambda *x: jnp.stack(x, axis=1).reshape((n * G,) + x[0].shape[1:]),
-                                          *[ps[i] for i in g])
-            trs = solve_stacked_flat([runs[i] for i in g], flat, n, mode)
+            flat, axes = flat_params(g, n, U)
+            trs = solve_stacked_flat([runs[i] for i in g], flat, n, mode, param_axes=axes)
             for k, i in enumerate(g):
                 tr = jax.tree_util.tree_map(lambda x: x.reshape((n, G) + x.shape[1:])[:, k], trs)
                 out[i] = jax.vmap(tests[i].at_samples)(tr)

@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .batching import same_leaf
 from .constants import KMH
 from .simulate import Trace
 
@@ -322,7 +323,7 @@ def _stackable(builts, mode: str):
     return builts, one
 
 
-def solve_stacked_flat(builts, params, n: int, mode: str = "reverse") -> Trace:
+def solve_stacked_flat(builts, params, n: int, mode: str = "reverse", param_axes=None) -> Trace:
     r"""`solve_stacked` for `n` members at once, as one flat batch: `params` has the leading axis
     `n * len(builts)`, member-major (entry `m * len(builts) + k` is member `m` on build `k`), and
     so has every leaf of the returned `Trace`.
@@ -331,34 +332,33 @@ def solve_stacked_flat(builts, params, n: int, mode: str = "reverse") -> Trace:
     one that differs (speed, load, start, a per-load road) is tiled over the members. Tiling
     copies it `n` times, so when that would exceed `FLAT_TILE_BYTES` the members are mapped
     over `solve_stacked` instead (nested: the same values).
+
+    `param_axes` (a pytree like `params` of 0 and None, `jax.vmap`'s `in_axes`): None marks a
+    parameter that every member and build shares, passed once (`jaxtyre.batching`); default
+    every leaf batched.
     """
     builts, one = _stackable(builts, mode)
     G = len(builts)
     columns = list(zip(*(jax.tree_util.tree_leaves(b) for b in builts)))
-    same = [all(_same_leaf(x, xs[0]) for x in xs[1:]) for xs in columns]
+    same = [all(same_leaf(x, xs[0]) for x in xs[1:]) for xs in columns]
     tiled = sum(int(np.prod(jnp.shape(xs[0]))) * jnp.result_type(xs[0]).itemsize
                 for xs, s in zip(columns, same) if not s) * n * G
     if tiled > FLAT_TILE_BYTES:
+        if param_axes is not None:  # the nested map takes every leaf batched
+            params = jax.tree_util.tree_map(lambda a, x: x if a == 0 else jnp.broadcast_to(x, (n * G,) + jnp.shape(x)),
+                                            param_axes, params, is_leaf=lambda a: a is None)
         p = jax.tree_util.tree_map(lambda x: x.reshape((n, G) + x.shape[1:]), params)
         out = jax.vmap(lambda q: solve_stacked(builts, q, mode))(p)
         return jax.tree_util.tree_map(lambda x: x.reshape((n * G,) + x.shape[2:]), out)
     leaves = [jnp.asarray(xs[0]) if s else jnp.tile(jnp.stack([jnp.asarray(x) for x in xs]),
                                                     (n,) + (1,) * jnp.ndim(xs[0]))
               for xs, s in zip(columns, same)]
-    return jax.vmap(one, in_axes=([None if s else 0 for s in same], 0))(leaves, params)
+    return jax.vmap(one, in_axes=([None if s else 0 for s in same], 0 if param_axes is None else param_axes))(
+        leaves, params)
 
 
 #: bytes of per-build leaves `solve_stacked_flat` may tile over the members (beyond: nested)
 FLAT_TILE_BYTES = 64 * 2**20
-
-
-def _same_leaf(a, b) -> bool:
-    if a is b:
-        return True
-    try:
-        return bool(np.array_equal(np.asarray(a), np.asarray(b)))
-    except Exception:  # a traced leaf: not known to be the same
-        return False
 
 
 def modes(b: Built) -> dict[str, list[dict]]:
