@@ -4,10 +4,12 @@ Every ratio is measured side by side in the same run, on the same machine, on th
 fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10 km/h,
 5778 N, 0.5 s, 2 kHz output).
 
-- **jaxtyre** (`jax_sims_per_s`): `jax.jit(jax.vmap(built.run, in_axes=(0, None, None)))`
+- **jaxtyre** (`jax_sims_per_s`): `jax.jit(jax.vmap(built.run, in_axes=(axes, None, None)))`
   over a population (default 2048) whose ten couplings are drawn log-uniformly in
-  [0.7, 1.3] x frey_ps2 (`solver_choice.population`; member 0 is frey_ps2 itself), sharded
-  over `jax.devices()` with a one-axis Mesh as `identify.population_evaluator` does. The
+  [0.7, 1.3] x frey_ps2 (`solver_choice.population`; member 0 is frey_ps2 itself), one per
+  member, the tyre's other parameters once (`axes`: as the fit's evaluator passes what its
+  free parameters do not reach, `jaxtyre.batching`), split over `jax.devices()` with a
+  one-axis Mesh as `identify.population_evaluator` does. The
   default fixed-step RKC2 (the build's step and stages: 1e-4 s and 3 for frey_ps2), from
   `built.t_start`. AOT compile timed apart (`compile_s`, no persistent cache in this
   process); throughput = best of 2 calls.
@@ -27,12 +29,13 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
   atol 1e-9 on frey_ps2; the fastest is timed one parameter set at a time on population
   members (median of `--scipy-runs`).
 - **ratio** (`ratio_vs_scipy`): measured side by side, `--ratio-rounds` (default 6) rounds of
-  one call of the compiled population followed by one scipy simulation (the parameter sets in
-  turn); the median of the rounds' ratios `population x t_scipy / t_jax`, with the lowest
-  round (`ratio_vs_scipy_min`, the "never below" check) and the ratio of the two throughputs
+  `--ratio-pairs` (default 3) pairs, each one call of the compiled population followed by one
+  scipy simulation (the parameter sets in turn); the median of the rounds' ratios
+  `population x mean(t_scipy) / mean(t_jax)`, with the lowest round (`ratio_vs_scipy_min`, the
+  "never below" check), the lowest single pair, and the ratio of the two throughputs
   measured apart (`ratio_vs_scipy_separate`, the definition before 2026-12-25). This machine's
   speed drifts by up to 2x within a run (the speed probe at the start and the end), and the
-  two halves of a round are seconds apart.
+  two halves of a pair are a second apart.
 - **accuracy** (`peak_force_rel_err`): max over (max Fz, min Fx, max Fx) of the relative
   difference between member 0 of the measured jaxtyre batch and adaptive Tsit5 at
   rtol 1e-10 (`solver_choice.REF_SOLVER`, integrated from t = 0); the same for scipy.
@@ -214,24 +217,44 @@ def peak_err(f, f_ref):
 # ----------------------------------------------------------------------------- jaxtyre side
 
 def make_population(b, n, seed=0):
-    """`n` parameter sets (couplings log-uniform in [0.7, 1.3] x nominal); member 0 = nominal."""
+    """`n` parameter sets laid out as the fit's evaluator passes a population: the ten couplings
+    log-uniform in [0.7, 1.3] x nominal (member 0 = nominal), one value per member, and every
+    other parameter the tyre's own, once (`jaxtyre.batching`). Returns `(P, axes)`, `axes` the
+    `in_axes` of `P` (0: per member, None: once)."""
     import jax
 
-    from solver_choice import population
+    from solver_choice import COUPLING_NAMES, population
 
     P, _ = population(b.params, n, jax.random.PRNGKey(seed))
-    return jax.tree_util.tree_map(lambda x, y: x.at[0].set(y), P, b.params)
+    P = jax.tree_util.tree_map(lambda x, y: x.at[0].set(y), P, b.params)
+    axes = jax.tree_util.tree_map_with_path(lambda path, x: 0 if path[-1].name in COUPLING_NAMES else None, b.params)
+    return jax.tree_util.tree_map(lambda a, x: x if a == 0 else x[0], axes, P, is_leaf=_is_none), axes
 
 
-def shard(tree_pop, tree_rep):
-    """Population axis over every device (Mesh "pop", as identify.population_evaluator); the rest replicated."""
+def _is_none(x):
+    return x is None
+
+
+def member(P, axes, k):
+    """Member `k` of a population laid out by `make_population`."""
+    import jax
+
+    return jax.tree_util.tree_map(lambda a, x: x[k] if a == 0 else x, axes, P, is_leaf=_is_none)
+
+
+def shard(population, tree_rep):
+    """A `make_population` population's per-member leaves split over every device (Mesh "pop", as
+    `identify.population_evaluator`), its shared leaves and `tree_rep` replicated. Returns
+    `(P, axes, rep)`."""
     import jax
     import numpy as np
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+    P, axes = population
     mesh = Mesh(np.array(jax.devices()), ("pop",))
-    return (jax.device_put(tree_pop, NamedSharding(mesh, PartitionSpec("pop"))),
-            jax.device_put(tree_rep, NamedSharding(mesh, PartitionSpec())))
+    split, rep = NamedSharding(mesh, PartitionSpec("pop")), NamedSharding(mesh, PartitionSpec())
+    P = jax.tree_util.tree_map(lambda a, x: jax.device_put(x, split if a == 0 else rep), axes, P, is_leaf=_is_none)
+    return P, axes, jax.device_put(tree_rep, rep)
 
 
 def time_batched(fn, args, repeats=2, keep=False):
@@ -250,26 +273,36 @@ def time_batched(fn, args, repeats=2, keep=False):
     return (out, c, times, compiled) if keep else (out, c, times)
 
 
-def interleaved_ratio(call_jax, n, scipy_calls, rounds):
-    """`ratio_vs_scipy` measured side by side: `rounds` rounds of one call of the compiled
-    population (`n` members) followed by one scipy simulation (`scipy_calls[k % len]`, each a
-    parameter set of its own). Each round's ratio is `n t_scipy / t_jax`; both halves of a
-    round run within a second or two of each other, so a machine that slows down or speeds
-    up between the two measurements (this one drifts by up to 2x within a run) moves both.
-    Returns the rounds and the median, min and max of their ratios."""
+def interleaved_ratio(call_jax, n, scipy_calls, rounds, pairs=3):
+    """`ratio_vs_scipy` measured side by side: `rounds` rounds of `pairs` pairs, each one call of
+    the compiled population (`n` members) followed by one scipy simulation (`scipy_calls` in turn,
+    each a parameter set of its own). A round's ratio is `n mean(t_scipy) / mean(t_jax)` over its
+    pairs; the halves of a pair run within a second of each other, so a machine that slows down
+    or speeds up between two measurements (this one drifts by up to 2x within a run) moves both.
+    Its two cores do not always drift together: scipy runs on one, the population on both, and
+    a single pair has shown scipy 1.9x faster than in the pairs around it while the population
+    kept its pace; a round of several pairs averages such a blip instead of taking it whole.
+    Returns the rounds (with their pairs) and the median, min and max of the rounds' ratios, and
+    the lowest single pair's."""
     import numpy as np
 
-    rows = []
-    for k in range(rounds):
-        t0 = time.perf_counter()
-        call_jax()
-        t_jax = time.perf_counter() - t0
-        t_sp = scipy_calls[k % len(scipy_calls)]()
-        rows.append({"jax_wall_s": t_jax, "scipy_wall_s": t_sp, "ratio": n * t_sp / t_jax})
+    rows, k = [], 0
+    for _ in range(rounds):
+        t_jax, t_sp = [], []
+        for _ in range(pairs):
+            t0 = time.perf_counter()
+            call_jax()
+            t_jax.append(time.perf_counter() - t0)
+            t_sp.append(scipy_calls[k % len(scipy_calls)]())
+            k += 1
+        rows.append({"jax_wall_s": t_jax, "scipy_wall_s": t_sp, "ratio": n * float(np.mean(t_sp)) / float(np.mean(t_jax)),
+                     "pair_ratios": [n * b / a for a, b in zip(t_jax, t_sp)]})
     r = [row["ratio"] for row in rows]
-    return {"rounds": rows, "population": n, "ratio_median": float(np.median(r)), "ratio_min": float(min(r)),
-            "ratio_max": float(max(r)), "jax_sims_per_s_median": float(np.median([n / x["jax_wall_s"] for x in rows])),
-            "scipy_sims_per_s_median": float(np.median([1.0 / x["scipy_wall_s"] for x in rows]))}
+    return {"rounds": rows, "pairs_per_round": pairs, "population": n, "ratio_median": float(np.median(r)),
+            "ratio_min": float(min(r)), "ratio_max": float(max(r)),
+            "pair_ratio_min": float(min(x for row in rows for x in row["pair_ratios"])),
+            "jax_sims_per_s_median": float(np.median([n / x for row in rows for x in row["jax_wall_s"]])),
+            "scipy_sims_per_s_median": float(np.median([1.0 / x for row in rows for x in row["scipy_wall_s"]]))}
 
 
 def jax_throughput(b, n, repeats=2, run=None, keep=False):
@@ -282,8 +315,8 @@ def jax_throughput(b, n, repeats=2, run=None, keep=False):
     n_dev = len(jax.devices())
     if n % n_dev:
         raise ValueError(f"--population {n} must be a multiple of the {n_dev} devices")
-    P, road = shard(make_population(b, n), b.road)
-    fv = jax.jit(jax.vmap(b.run if run is None else run, in_axes=(0, None, None)))
+    P, axes, road = shard(make_population(b, n), b.road)
+    fv = jax.jit(jax.vmap(b.run if run is None else run, in_axes=(axes, None, None)))
     la, meter = loadavg(), CpuMeter()
     tr, c, times, compiled = time_batched(fv, (P, None, road), repeats, keep=True)
     res = {"population": n, "devices": n_dev, "compile_s": c, "wall_s": times,
@@ -504,11 +537,11 @@ def profile(b, n, repeats=2):
                                   stepsize_controller=diffrax.ConstantStepSize(), max_steps=n_steps + 10, throw=False)
         return sol.ys
 
-    P, road = shard(make_population(b, n), b.road)
+    P, axes, road = shard(make_population(b, n), b.road)
     rows = {}
     for name, fn in (("rhs_only_scan", rhs_only), ("diffeqsolve_saveat_ts", diffeqsolve_saveat),
                      ("full_run", b.run)):
-        _, comp, times = time_batched(jax.jit(jax.vmap(fn, in_axes=(0, None, None))), (P, None, road), repeats)
+        _, comp, times = time_batched(jax.jit(jax.vmap(fn, in_axes=(axes, None, None))), (P, None, road), repeats)
         rows[name] = {"compile_s": comp, "wall_s": times, "us_per_member_step": 1e6 * min(times) / (n * n_steps)}
         print(f"  profile {name:<24} {rows[name]['us_per_member_step']:.3f} us per member-step "
               f"(compile {comp:.1f} s)", file=sys.stderr, flush=True)
@@ -740,7 +773,9 @@ def main():
     ap.add_argument("--repeats", type=int, default=2, help="timed calls after compile (best is kept)")
     ap.add_argument("--scipy-runs", type=int, default=3, help="timed scipy simulations (median)")
     ap.add_argument("--ratio-rounds", type=int, default=6,
-                    help="alternating rounds (one population call, one scipy simulation) for ratio_vs_scipy")
+                    help="rounds of alternating pairs (one population call, one scipy simulation) for ratio_vs_scipy")
+    ap.add_argument("--ratio-pairs", type=int, default=3,
+                    help="pairs (one population call, one scipy simulation) in each round of ratio_vs_scipy")
     ap.add_argument("--scipy-methods", nargs="+", default=list(SCIPY_METHODS))
     ap.add_argument("--skip-fit", action="store_true")
     ap.add_argument("--fit-population", type=int, default=256)
@@ -875,10 +910,10 @@ def main():
               f"{info['njev']} Jacobians, peak error {info['peak_force_rel_err']}", flush=True)
     ok_methods = {m: v for m, v in methods.items() if v["success"]}
     best = min(ok_methods, key=lambda m: ok_methods[m]["wall_s"])
-    P = make_population(b, max(a.scipy_runs + 1, 2))
+    P, axes = make_population(b, max(a.scipy_runs + 1, 2))
     runs, set_fns = [], []
     for k in range(a.scipy_runs):  # members 1..k: other parameter sets of the same distribution
-        pk = jax.tree_util.tree_map(lambda x: x[k + 1], P)
+        pk = member(P, axes, k + 1)
         set_fns.append(sp.functions(pk))
         _, _, info = sp.simulate(set_fns[-1], best)
         runs.append(info)
@@ -892,12 +927,13 @@ def main():
           f"{np.median(sp.compile_s):.2f} s, not timed)", flush=True)
     # the headline ratio: jaxtyre and scipy alternating, one round after another (see interleaved_ratio)
     inter = interleaved_ratio(call_jax, a.population,
-                              [lambda f=f: sp.simulate(f, best)[2]["wall_s"] for f in set_fns], a.ratio_rounds)
+                              [lambda f=f: sp.simulate(f, best)[2]["wall_s"] for f in set_fns], a.ratio_rounds,
+                              a.ratio_pairs)
     ratio = inter["ratio_median"]
-    print(f"side by side, {a.ratio_rounds} alternating rounds (population {a.population}, then one scipy "
-          f"simulation): ratio median {ratio:.0f}x, min {inter['ratio_min']:.0f}, max {inter['ratio_max']:.0f} "
-          f"(jaxtyre median {inter['jax_sims_per_s_median']:.0f} sims/s, scipy {inter['scipy_sims_per_s_median']:.3f})",
-          flush=True)
+    print(f"side by side, {a.ratio_rounds} rounds of {a.ratio_pairs} alternating pairs (population {a.population}, "
+          f"then one scipy simulation): ratio median {ratio:.0f}x, min {inter['ratio_min']:.0f}, max "
+          f"{inter['ratio_max']:.0f}; lowest single pair {inter['pair_ratio_min']:.0f} (jaxtyre median "
+          f"{inter['jax_sims_per_s_median']:.0f} sims/s, scipy {inter['scipy_sims_per_s_median']:.3f})", flush=True)
 
     # ---- the same path (same device count) in fresh processes: how much it varies ----------------
     spread = None
@@ -1055,8 +1091,9 @@ def main():
                      "speed_kmh": scn.speed_kmh, "load_N": scn.load, "duration_s": scn.duration,
                      "sample_rate_hz": scn.sample_rate, "dt_s": b.dt, "t_start_s": b.t_start},
         "baseline": ScipyBaseline.description,
-        "jaxtyre_path": ("jax.jit(jax.vmap(built.run, in_axes=(0, None, None))) over the population (couplings "
-                         "log-uniform in [0.7, 1.3] x frey_ps2, member 0 = frey_ps2), sharded over jax.devices() "
+        "jaxtyre_path": ("jax.jit(jax.vmap(built.run, in_axes=(axes, None, None))) over the population (couplings "
+                         "log-uniform in [0.7, 1.3] x frey_ps2, member 0 = frey_ps2, one per member; the other "
+                         "parameters once, as the fit passes them), sharded over jax.devices() "
                          "with a one-axis Mesh 'pop'; fixed-step RKC2 (the build's stages) dt 1e-4 s from "
                          "built.t_start; sims/s = population / best of the timed calls after AOT compile"),
         "jaxtyre": jx,
@@ -1094,8 +1131,9 @@ def main():
     rows = [
         ("jax_sims_per_s", g(jx["sims_per_s"], "{:.1f}"), f"population {a.population}, {jx['devices']} device(s)"),
         ("scipy_sims_per_s", g(scipy_sps, "{:.3f}"), f"solve_ivp {best}, rtol {SCIPY_RTOL:g}, median of {len(runs)}"),
-        ("ratio_vs_scipy", g(ratio, "{:.0f}"), f"median of {a.ratio_rounds} alternating rounds (min "
-                                               f"{inter['ratio_min']:.0f}, max {inter['ratio_max']:.0f}; measured apart "
+        ("ratio_vs_scipy", g(ratio, "{:.0f}"), f"median of {a.ratio_rounds} rounds of {a.ratio_pairs} alternating "
+                                               f"pairs (min {inter['ratio_min']:.0f}, max {inter['ratio_max']:.0f}; lowest "
+                                               f"pair {inter['pair_ratio_min']:.0f}; measured apart "
                                                f"{ratio_separate:.0f}); target >= {TARGETS['ratio_vs_scipy']:g} "
                                                f"(no round below {TARGETS['ratio_vs_scipy_floor']:g})"),
         ("fraction of the arithmetic limit", g(arith.get("fraction_of_limit"), "{:.1%}"),

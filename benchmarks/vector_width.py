@@ -49,8 +49,8 @@ def main(argv=None):
     b = build(Scenario())
     rows = []
     for n in a.populations:
-        P, road = R.shard(R.make_population(b, n), b.road)
-        fv = jax.jit(jax.vmap(b.run, in_axes=(0, None, None)))
+        P, axes, road = R.shard(R.make_population(b, n), b.road)
+        fv = jax.jit(jax.vmap(b.run, in_axes=(axes, None, None)))
         comp, outs, times = {}, {}, {}
         for w in (256, 512):
             t0 = time.perf_counter()
