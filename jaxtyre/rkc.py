@@ -124,6 +124,22 @@ def holds(s: int, z, damping: float = DAMPING) -> bool:
     return bool(np.all(r <= 1.0 + 1e-12) and np.all(r[np.abs(z) >= 1.0] <= 1.0 - damping / 4.0))
 
 
+def _stored(tree, t):
+    r"""`tree` unchanged, but computed once and kept in memory: $x / 1$ with a 1 known only at run
+    time ($1 + 0\cdot t$; a constant divisor would be folded away).
+
+    XLA's CPU fusion recomputes a cheap elementwise value inside every kernel that reads it. A
+    stage value $Y_j$ is a combination of five arrays per state component, and it is read by
+    the many kernels of the next right-hand side, each of which then read those five again
+    from memory. A division counts as expensive and is never duplicated into several consumers,
+    so $Y_j$ is written once and read as one array. Measured side by side (`make bench`'s
+    population, 2 XLA devices, alternating calls): 1.14-1.19x at 2048 members, 1.08x at 256;
+    the loop's copies 64 -> 49; the forces within 1e-9 N (the fused kernels round in another
+    order). `optimization_barrier` cannot do this: XLA's CPU pipeline removes it before fusion."""
+    one = 1.0 + 0.0 * t
+    return jtu.tree_map(lambda x: x / one, tree)
+
+
 def _combine(weights, trees):
     """$\\sum_i w_i y_i$ over pytrees of the same structure."""
     return jtu.tree_map(lambda *xs: sum(w * x for w, x in zip(weights, xs)), *trees)
@@ -155,11 +171,12 @@ class RKC2(diffrax.AbstractSolver):
             f0 = solver_state
         else:
             f0 = jax.lax.cond(eqxi.unvmap_any(made_jump), lambda: f(t0, y0), lambda: solver_state)
-        y_prev2, y_prev = y0, _combine((1.0, mu1 * h), (y0, f0))
+        # the intermediate stages stored once (`_stored`); the last one is the step's result
+        y_prev2, y_prev = y0, _stored(_combine((1.0, mu1 * h), (y0, f0)), t0)
         for j, (mu, nu, mut, gt) in enumerate(rows, start=2):
             fj = f(t0 + c[j - 1] * h, y_prev)
             y_j = _combine((1.0 - mu - nu, mu, nu, mut * h, gt * h), (y0, y_prev, y_prev2, fj, f0))
-            y_prev2, y_prev = y_prev, y_j
+            y_prev2, y_prev = y_prev, (y_j if j == self.stages else _stored(y_j, t0))
         y1 = y_prev
         f1 = f(t1, y1)
         k0 = jtu.tree_map(lambda x: h * x, f0)
