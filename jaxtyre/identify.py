@@ -49,10 +49,10 @@ import numpy as np
 import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .batching import same_leaf, varies
 from .distributed import on_main
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
-from .batching import same_leaf, varies
 from .model import solve_stacked, solve_stacked_flat, stack_groups
 from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
 

@@ -134,8 +134,9 @@ def _stored(tree, t):
     from memory. A division counts as expensive and is never duplicated into several consumers,
     so $Y_j$ is written once and read as one array. Measured side by side (`make bench`'s
     population, 2 XLA devices, alternating calls): 1.14-1.19x at 2048 members, 1.08x at 256;
-    the loop's copies 64 -> 49; the forces within 1e-9 N (the fused kernels round in another
-    order). `optimization_barrier` cannot do this: XLA's CPU pipeline removes it before fusion."""
+    the loop's copies 64 -> 49; the forces within 1e-12 of their peaks (the fused kernels round
+    in another order). `optimization_barrier` cannot do this: XLA's CPU pipeline removes it
+    before fusion."""
     one = 1.0 + 0.0 * t
     return jtu.tree_map(lambda x: x / one, tree)
 
