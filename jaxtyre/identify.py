@@ -354,11 +354,13 @@ def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
         return in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision)
 
     # which parameters the members' coordinates reach (the free ones, and what the geometry ratios
-    # rebuild): the others are each test's own constants, passed once instead of once per member
-    n_u = len(space.names)
-    varying = [varies(lambda u, t=t: params_of(t, u), jnp.zeros(n_u)) for t in tests]
-    with jax.ensure_compile_time_eval():
-        fixed = [params_of(t, jnp.zeros(n_u)) for t in tests]  # only the leaves that do not vary are used
+    # rebuild): the others are each test's own constants, passed once instead of once per member;
+    # only the flat batches of tests built alike need to know (`flat_params`)
+    if any(len(g) > 1 for g in groups):
+        n_u = len(space.names)
+        varying = [varies(lambda u, t=t: params_of(t, u), jnp.zeros(n_u)) for t in tests]
+        with jax.ensure_compile_time_eval():
+            fixed = [params_of(t, jnp.zeros(n_u)) for t in tests]  # only the leaves that do not vary are used
 
     def flat_params(g, n, U):
         """Group `g`'s parameters as one flat batch of `n x len(g)` members (member-major) and its
