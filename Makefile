@@ -46,7 +46,7 @@ test: install
 bench: install
 	$(BIN)/python benchmarks/run.py
 
-# FMI 2.0 co-simulation FMU of the rigid ring (jaxtyre.cosim behind pythonfmu): out/fmu/JaxtyreTyre.fmu.
+# FMI 2.0 co-simulation FMU of the rigid ring (jaxtyre.models.rigid_ring.cosim behind pythonfmu): out/fmu/JaxtyreTyre.fmu.
 # It carries the slave's source, not jaxtyre: the host needs Python 3.11 with jaxtyre installed.
 fmu: install
 	$(BIN)/python -m jaxtyre.fmu --out out/fmu

@@ -47,7 +47,7 @@ def main() -> None:
 
     import jaxtyre.model as model
     from jaxtyre.identify import Space, make_objective, population_evaluator
-    from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+    from jaxtyre.models.rigid_ring.ratios import tyre_ratios
     from jaxtyre.scenario import Scenario
 
     os.chdir(ROOT)

@@ -1,4 +1,4 @@
-"""The flexible ring's speed: one run, and a batch of runs of one build (`flexring_batch`).
+"""The flexible ring's speed: one run, and a batch of runs of one build (`flexring.batch`).
 
 The scenario is `benchmarks/run.py`'s flexring section: frey_ps2, 100 segments x 5 blocks,
 fixed axle, the default 9.5 x 19 mm cleat, 10 km/h, 5778 N, through the model interface
@@ -63,7 +63,7 @@ def measure(batch: int = 64, duration: float = 0.5, repeats: int = 1, speeds=(10
     import jax
 
     import jaxtyre as jt
-    from jaxtyre.models.flexring_batch import build_batch
+    from jaxtyre.models.flexring.batch import build_batch
 
     out = {"scenario": {"model": "flexring", "tyre": "frey_ps2", "rig": "fixed-axle", "road": "cleat",
                         "speed_kmh": 10.0, "load_N": 5778.0, "segments": 100, "blocks": 5, "duration_s": duration},

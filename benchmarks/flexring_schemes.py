@@ -31,9 +31,9 @@ def main() -> None:
     import numpy as np
 
     import jaxtyre as jt
-    from jaxtyre.flexring_scenario import build_flex
-    from jaxtyre.flexring_sim import make_flex_simulator
-    from jaxtyre.models.flexring_static import longest_step
+    from jaxtyre.models.flexring.scenario import build_flex
+    from jaxtyre.models.flexring.integrator import make_flex_simulator
+    from jaxtyre.models.flexring.static import longest_step
 
     dur = args.duration
     b = build_flex(jt.Scenario(model="flexring", duration=dur))
@@ -86,7 +86,7 @@ def main() -> None:
 
 
 def stable(scheme, limit):
-    from jaxtyre.flexring_sim import stable_step
+    from jaxtyre.models.flexring.integrator import stable_step
 
     return stable_step(limit[scheme], 2000.0)
 

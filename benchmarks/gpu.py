@@ -229,7 +229,7 @@ def worker_fit(a):
     import jaxtyre  # noqa: F401
     from jaxtyre.fit import FitOptions, build_tests, default_cpu_devices, run_fit
     from jaxtyre.identify import make_objective
-    from jaxtyre.params import COUPLING_NAMES
+    from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
     from jaxtyre.scenario import Scenario
 
     from experiments.recovery import make_draw

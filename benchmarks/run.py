@@ -331,7 +331,7 @@ def reference(b):
     """Adaptive Tsit5 rtol 1e-10 (solver_choice.REF_SOLVER) from t = 0 on the nominal tyre."""
     import jax
 
-    from jaxtyre.simulate import make_simulator
+    from jaxtyre.models.rigid_ring.simulate import make_simulator
     from solver_choice import REF_SOLVER
 
     run = jax.jit(make_simulator(b.rig, b.cfg, b.scenario.duration, b.scenario.sample_rate, REF_SOLVER))
@@ -370,7 +370,7 @@ def step_cost(b):
     import diffrax
     import jax
 
-    from jaxtyre.simulate import _vector_field
+    from jaxtyre.models.rigid_ring.simulate import _vector_field
 
     spec = b.solver.spec
     p = b.cfg.apply(b.params)
@@ -410,7 +410,7 @@ class ScipyBaseline:
     def __init__(self, b):
         import numpy as np
 
-        from jaxtyre.simulate import sample_times
+        from jaxtyre.trace import sample_times
 
         self.b = b
         self.ts = np.asarray(sample_times(b.scenario.duration, b.scenario.sample_rate))
@@ -575,7 +575,8 @@ def profile(b, n, repeats=2):
 
 def worker_scaling(a):
     import jaxtyre  # noqa: F401
-    from jaxtyre.scenario import Scenario, build
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models import build
 
     import jax
 
@@ -597,7 +598,8 @@ def worker_profile(a):
     import jax
 
     import jaxtyre  # noqa: F401
-    from jaxtyre.scenario import Scenario, build
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models import build
 
     meter = CpuMeter()
     out = profile(build(Scenario()), a.profile_population, a.repeats)
@@ -620,7 +622,7 @@ def worker_fit(a):
 
     with tempfile.TemporaryDirectory() as tmp:
         t_d = time.perf_counter()
-        from jaxtyre.params import COUPLING_NAMES
+        from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
 
         _, meas, *_ = make_draw(1, tmp, 0.3, COUPLING_NAMES)  # as experiments/recovery.py draws 1
         t_draw = time.perf_counter() - t_d
@@ -839,7 +841,8 @@ def main():
     import jax
     import numpy as np
 
-    from jaxtyre.scenario import Scenario, build
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models import build
 
     meta = {"stamp": stamp, "command": " ".join([os.path.relpath(sys.executable, ROOT)] + sys.argv),
             "versions": versions(), "machine": machine(), "loadavg_start": loadavg(),
@@ -875,7 +878,7 @@ def main():
     # ---- the previous default, fixed-step Tsit5 (6 RHS a step), in the same driver, side by side --
     tsit5 = None
     if not a.skip_tsit5:
-        from jaxtyre.simulate import Solver, make_simulator
+        from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator
 
         run5 = make_simulator(b.rig, b.cfg, scn.duration, scn.sample_rate, Solver(dt=b.dt, method="tsit5"),
                               t_start=b.t_start)

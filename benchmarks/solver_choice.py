@@ -51,9 +51,11 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 import jaxtyre  # noqa: F401  (enables float64)
-from jaxtyre.params import COUPLING_NAMES
-from jaxtyre.scenario import Scenario, build
-from jaxtyre.simulate import Solver, _outputs, make_simulator, sample_times
+from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
+from jaxtyre.scenario import Scenario
+from jaxtyre.models import build
+from jaxtyre.models.rigid_ring.simulate import Solver, _outputs, make_simulator
+from jaxtyre.trace import sample_times
 
 FIXED_DTS = (1.25e-5, 2.5e-5, 5e-5, 1e-4, 1.5e-4, 2e-4)
 ADAPTIVE_RTOLS = (1e-4, 1e-6, 1e-8)

@@ -44,7 +44,8 @@ def main(argv=None):
     import numpy as np
 
     import run as R
-    from jaxtyre.scenario import Scenario, build
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models import build
 
     b = build(Scenario())
     rows = []

@@ -8,7 +8,7 @@ wheel centre over the cleat at 0.25 s; speeds 10, 20, 40 km/h; loads 4000 and 57
 and load it has not seen). No noise (the seeds compare against FTire simulations, not
 measurements).
 
-**Integrator.** The committed files were written with velocity Verlet at 5e-5 s (`flexring_sim`'s
+**Integrator.** The committed files were written with velocity Verlet at 5e-5 s (`models.flexring.integrator`'s
 `"verlet"` scheme, the only one then). Since 2026-12-24 `jaxtyre simulate` and this script use the
 `"imex"` scheme at 1.25e-4 s, whose cleat traces differ from Verlet's by a few newtons
 (`docs/results/flexring_schemes.md`); the files are kept as they were, the fits of the docs were
@@ -104,10 +104,11 @@ import jax
 
 import jaxtyre  # noqa: F401
 from jaxtyre.fit import default_cpu_devices
-from jaxtyre.model import build
-from jaxtyre.models.flexring_batch import build_batch
-from jaxtyre.models.flexring_static import contact_length
-from jaxtyre.scenario import Scenario, trace_columns, trace_features
+from jaxtyre.models import build
+from jaxtyre.models.flexring.batch import build_batch
+from jaxtyre.models.flexring.static import contact_length
+from jaxtyre.scenario import Scenario
+from jaxtyre.trace import trace_columns, trace_features
 
 N_CPU = default_cpu_devices()  # one XLA CPU device per core (before JAX starts): each file's batch splits over them
 if N_CPU:

@@ -14,7 +14,8 @@ import sys
 import numpy as np
 
 import jaxtyre  # noqa: F401
-from jaxtyre.scenario import Scenario, simulate
+from jaxtyre.scenario import Scenario
+from jaxtyre.simulate import simulate
 
 TRUTH_FACTORS = {"k_x": 1.25, "c_x": 0.8, "k_z": 0.85, "c_z": 1.3, "k_theta": 1.2, "c_theta": 0.75,
                  "k_vr": 1.15, "c_vr": 0.8, "k_cr": 0.8, "c_cr": 1.25}
@@ -24,7 +25,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def truth_params_file(path):
-    from jaxtyre.tyres import tyre
+    from jaxtyre.models.rigid_ring.tyres import tyre
 
     base = tyre("frey_ps2", 5778.0)
     with open(path, "w") as fh:

@@ -28,8 +28,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from jaxtyre import road  # noqa: E402
-from jaxtyre.road.drum import contact_ratio, drum_envelope, on_drum  # noqa: E402
-from jaxtyre.scenario import Scenario, build, trace_columns, trace_features  # noqa: E402
+from jaxtyre.road.drum import contact_ratio, on_drum
+from jaxtyre.models.rigid_ring.roads import drum_envelope  # noqa: E402
+from jaxtyre.scenario import Scenario
+from jaxtyre.models import build
+from jaxtyre.trace import trace_columns, trace_features  # noqa: E402
 
 RADII = (0.85, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, math.inf)
 FLEX_RADII = (0.85, 2.0, 10.0, math.inf)
@@ -104,9 +107,9 @@ def rigid_ring() -> dict:
 def flexring(radii) -> dict:
     import jax
 
-    from jaxtyre.flexring_scenario import build_flex
-    from jaxtyre.flexring_sim import to_trace
-    from jaxtyre.simulate import sample_times
+    from jaxtyre.models.flexring.scenario import build_flex
+    from jaxtyre.models.flexring.integrator import to_trace
+    from jaxtyre.trace import sample_times
 
     base = dataclasses.replace(BASE, model="flexring")
     rows, run0 = [], None
@@ -133,7 +136,7 @@ def flexring(radii) -> dict:
             for k in ("Fz_max_N", "Fx_min_N", "contact_length_mm"):
                 row[k.replace("_N", "").replace("_mm", "") + "_change_pct"] = 100.0 * (row[k] / flat[k] - 1.0)
             if row["radius_m"] is not None:  # the two-circle law's ratio at the tyre's unloaded radius
-                from jaxtyre.tyres import tyre
+                from jaxtyre.models.rigid_ring.tyres import tyre
 
                 r_t = float(tyre(BASE.tyre, BASE.load).r_free) if r_t is None else r_t
                 row["two_circle_ratio"] = float(contact_ratio(r_t, row["radius_m"]))

@@ -47,13 +47,13 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxtyre.flexring_scenario import build_flex  # noqa: E402
-from jaxtyre.flexring_sim import make_flex_simulator, rolling_start, stable_step  # noqa: E402
-from jaxtyre.models.flexring import RIM_THETA, RIM_X  # noqa: E402
-from jaxtyre.models.flexring_static import contact_length, longest_step, static_solve  # noqa: E402
-from jaxtyre.models.rigid_ring import relaxation_length  # noqa: E402
+from jaxtyre.models.flexring.scenario import build_flex  # noqa: E402
+from jaxtyre.models.flexring.integrator import make_flex_simulator, rolling_start, stable_step  # noqa: E402
+from jaxtyre.models.flexring.equations import RIM_THETA, RIM_X  # noqa: E402
+from jaxtyre.models.flexring.static import contact_length, longest_step, static_solve  # noqa: E402
+from jaxtyre.models.rigid_ring.equations import relaxation_length  # noqa: E402
 from jaxtyre.scenario import Scenario  # noqa: E402
-from jaxtyre.tyres import tyre  # noqa: E402
+from jaxtyre.models.rigid_ring.tyres import tyre  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "results"
@@ -307,7 +307,7 @@ def discussion(res) -> list[str]:
     need = inverse_c_px(rf["c_fk_N"], a, f["ea_N"])
     kt_found = f.get("k_t_foundation_N_m2")
     if kt_found is None:  # a .json from before the field
-        from jaxtyre.models.flexring_tyres import flexring_tyre
+        from jaxtyre.models.flexring.tyres import flexring_tyre
         p = flexring_tyre("frey_ps2", f["segments"])
         kt_found = float(p.k_t) / (float(p.r_belt) * p.dphi)
     L = ["", "## What it shows", "",

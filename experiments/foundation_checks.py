@@ -3,7 +3,7 @@
     .venv/bin/python experiments/foundation_checks.py [OUT_DIR]
 
 Writes OUT_DIR/foundation_checks.json (default out/foundation-checks). Every number
-comes from the public entry points (`jaxtyre.scenario.simulate`, `jaxtyre.models.rigid_ring_modes`).
+comes from the public entry points (`jaxtyre.simulate.simulate`, `jaxtyre.models.rigid_ring.modes`).
 """
 
 import json
@@ -15,11 +15,12 @@ import time
 import numpy as np
 
 import jaxtyre  # noqa: F401
-from jaxtyre.models.rigid_ring_modes import find, modes
-from jaxtyre.models.rigid_ring import MODELS
-from jaxtyre.scenario import Scenario, simulate
-from jaxtyre.simulate import Solver
-from jaxtyre.tyres import tyre
+from jaxtyre.models.rigid_ring.modes import find, modes
+from jaxtyre.models.rigid_ring.equations import MODELS
+from jaxtyre.scenario import Scenario
+from jaxtyre.simulate import simulate
+from jaxtyre.models.rigid_ring.simulate import Solver
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 
 NO_RENEWAL = 1e12  # c_fk factor: the bristle's relaxation length beyond any road (no renewal)

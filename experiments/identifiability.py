@@ -34,9 +34,10 @@ import numpy as np
 
 import jaxtyre  # noqa: F401
 from jaxtyre.fit import build_for_fit
-from jaxtyre.models.rigid_ring_ratios import RATIO_NAMES, apply_ratios, tyre_ratios
-from jaxtyre.params import COUPLING_NAMES
-from jaxtyre.scenario import Scenario, build
+from jaxtyre.models.rigid_ring.ratios import RATIO_NAMES, apply_ratios, tyre_ratios
+from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
+from jaxtyre.scenario import Scenario
+from jaxtyre.models import build
 
 CAM_RATIOS = ("ellips_length", "ellips_height", "ellips_order", "ellips_shift")
 

@@ -38,10 +38,11 @@ import jaxtyre  # noqa: F401
 from jaxtyre.fit import FitOptions, build_tests, run_fit
 from jaxtyre.identify import make_objective
 from jaxtyre.loss import nrmse
-from jaxtyre.models.rigid_ring_ratios import RATIO_NAMES, default_bounds as ratio_bounds, tyre_ratios
-from jaxtyre.params import COUPLING_NAMES
-from jaxtyre.scenario import Scenario, simulate
-from jaxtyre.tyres import tyre
+from jaxtyre.models.rigid_ring.ratios import RATIO_NAMES, default_bounds as ratio_bounds, tyre_ratios
+from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
+from jaxtyre.scenario import Scenario
+from jaxtyre.simulate import simulate
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 KEY = ("k_z", "k_x", "k_vr")  # the acceptance: these within 10 % in at least 4 of 5 draws
 

@@ -3,7 +3,7 @@
 For three cleat tests (frey_ps2; 10 km/h at 5778 N, 40 km/h at 5778 N, 40 km/h at 4000 N,
 where the tread leaves the road behind the cleat) and a population of 16 parameter sets
 (the ten couplings log-uniform in [0.7, 1.3] x frey_ps2, member 0 = frey_ps2: the bench's
-population), every candidate fixed-step solve (`jaxtyre.simulate.Solver`) is compared
+population), every candidate fixed-step solve (`jaxtyre.models.rigid_ring.simulate.Solver`) is compared
 with adaptive Tsit5 at rtol 1e-10 (`benchmarks/solver_choice.REF_SOLVER`) from t = 0:
 
 - `peak_err`: max over members of max over (max Fz, min Fx, max Fx) of the relative error;
@@ -32,7 +32,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "benchmarks"))
 
 import jaxtyre as jt  # noqa: E402
-from jaxtyre.simulate import Solver, make_simulator  # noqa: E402
+from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator  # noqa: E402
 
 CASES = ((10.0, 5778.0), (40.0, 5778.0), (40.0, 4000.0))
 CANDIDATES = (("tsit5", 6, 1e-4), ("rkc", 2, 1e-4), ("rkc", 3, 1e-4), ("rkc", 4, 1e-4), ("rkc", 3, 5e-4 / 4),

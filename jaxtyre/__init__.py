@@ -35,15 +35,16 @@ import jax as _jax  # noqa: E402
 # (`benchmarks/run.py` reports its speed and peak error); never the default.
 _jax.config.update("jax_enable_x64", _os.environ.get("JAXTYRE_FLOAT32", "0") != "1")
 
-from .params import TyreParams, QuarterCarParams, PARAM_NAMES, QUARTER_CAR_NAMES  # noqa: E402
+from .models.rigid_ring.params import TyreParams, QuarterCarParams, PARAM_NAMES, QUARTER_CAR_NAMES  # noqa: E402
 from .scenario import Scenario  # noqa: E402
-from .simulate import Trace  # noqa: E402
-from .model import AbstractTyreModel, Built, MODEL_NAMES, build, get_model, modes  # noqa: E402
+from .trace import Trace  # noqa: E402
+from .model import AbstractTyreModel, Built, modes
+from .models import MODEL_NAMES, build, get_model  # noqa: E402
 from .jacobian import Jacobian, jacobian  # noqa: E402
 from .measurement import Measurement, read_measurement  # noqa: E402
 from .fit import FitResult, fit  # noqa: E402
-from .tyres import TYRE_NAMES, tyre  # noqa: E402
-from . import cosim  # noqa: E402  (the co-simulation step interface: jt.cosim.init / step)
+from .models.rigid_ring.tyres import TYRE_NAMES, tyre  # noqa: E402
+from .models.rigid_ring import cosim  # noqa: E402  (the co-simulation step interface: jt.cosim.init / step)
 
 __all__ = [
     "AbstractTyreModel", "Built", "FitResult", "Jacobian", "MODEL_NAMES", "Measurement", "PARAM_NAMES",

@@ -6,7 +6,7 @@
 |---|---|
 | 0 | done: every output file written |
 | 2 | bad input: one line on stderr naming the value and the rule; nothing written into --out |
-| 3 | the simulation failed (a force non-finite or beyond `jaxtyre.simulate.MAX_FORCE`, or the solver stopped): one line on stderr naming what failed, where and when; `simulate` withholds its trace (no trace.csv, no trace.png) and writes only `summary.json` with `"ok": false` and that line as `"failure"` |
+| 3 | the simulation failed (a force non-finite or beyond `jaxtyre.trace.MAX_FORCE`, or the solver stopped): one line on stderr naming what failed, where and when; `simulate` withholds its trace (no trace.csv, no trace.png) and writes only `summary.json` with `"ok": false` and that line as `"failure"` |
 | 4 | an output could not be written (full disk, no permission, a file where --out's folder should be): one line on stderr, `jaxtyre CMD: error: cannot write --out DIR: REASON`; no temporary file is left, and `simulate` and `fit` remove the result files they had already replaced in this run (a folder never mixes two runs; `fit` keeps `checkpoint.npz` for `--resume`) |
 
 Two processes never write one --out at once: each command holds `--out/.jaxtyre.lock`
@@ -104,9 +104,9 @@ def _run(command, a) -> int:
 # ----------------------------------------------------------------------------- arguments
 
 def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
-    from .model import DEFAULT_MODEL, MODEL_NAMES
+    from .models import DEFAULT_MODEL, model_names
 
-    p.add_argument("--model", default=DEFAULT_MODEL, help=f"tyre model: {', '.join(MODEL_NAMES)}")
+    p.add_argument("--model", default=DEFAULT_MODEL, help=f"tyre model: {', '.join(model_names())}")
     p.add_argument("--tyre", default="frey_ps2",
                    help="built-in tyre name, an MF-Swift property file (.tir) or a parameter TOML file")
     p.add_argument("--params", dest="params_file", default=None, help="TOML file overriding parameters")
@@ -183,7 +183,7 @@ def _withhold(out: str, names) -> None:
 def cmd_simulate(a) -> int:
     from .plots import save as save_figure
     from .plots import write_trace_png
-    from .scenario import simulate
+    from .simulate import simulate
 
     t0 = time.perf_counter()
     if os.path.exists(a.out) and not os.path.isdir(a.out):  # before the solve, not after it
@@ -236,7 +236,8 @@ def _add_simulate_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_modes(a) -> int:
     from .model import modes
-    from .scenario import Scenario, _positive, build
+    from .scenario import Scenario, _positive
+    from .models import build
 
     t0 = time.perf_counter()
     _positive("load", a.load)
@@ -358,14 +359,14 @@ def cmd_fit(a) -> int:
 
 
 def _write_fit(a, r, t0) -> None:
-    from .paramfile import write_params_file
+    from .models.rigid_ring.paramfile import write_params_file
     from .plots import write_fit_png
 
     out = _prepare_out(a.out, FIT_FILES)
     s = r["summary"]
     tir_text = None
     if is_tir(a.tyre):  # the starting tyre came from a property file: fitted.tir beside fitted.toml
-        from .io.tir import fitted_tir
+        from .models.rigid_ring.tir import fitted_tir
 
         try:
             tir_text, report = fitted_tir(a.tyre, r["params"], r.get("geometry") or None)
@@ -421,7 +422,7 @@ def _add_modes_args(p: argparse.ArgumentParser) -> None:
 def cmd_sensitivity(a) -> int:
     from . import sensitivity as sens
     from .plots import write_model_comparison_png, write_sensitivity_png
-    from .scenario import build
+    from .models import build
 
     t0 = time.perf_counter()
     b = build(_scenario(a))

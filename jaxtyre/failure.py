@@ -2,7 +2,7 @@
 
 A simulation has failed when its solver did not reach the end (`ok` is False) or when a
 force left the physical range: a blown-up explicit step can stay finite for a while, so
-any |Fx| or |Fz| at or beyond `jaxtyre.simulate.MAX_FORCE` (1e8 N) counts, as does a
+any |Fx| or |Fz| at or beyond `jaxtyre.trace.MAX_FORCE` (1e8 N) counts, as does a
 non-finite one. `describe_failure` names the first such sample; `check_trace` raises
 `SimulationFailed` with that line. The command line maps `SimulationFailed` to exit
 status 3 (`jaxtyre.cli`).
@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from .simulate import MAX_FORCE
+from .trace import MAX_FORCE
 
 
 class SimulationFailed(RuntimeError):

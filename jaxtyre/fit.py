@@ -25,13 +25,16 @@ import numpy as np
 from . import features as feat
 from .failure import check_trace
 from . import distributed
-from .identify import (DEFAULT_FREE, PRECISIONS, Background, CompileAhead, Space, build_test, make_objective,
-                       member, population_evaluator, refine, refine_step, search)
+from .identify import (
+    DEFAULT_FREE, PRECISIONS, Background, CompileAhead, Space, build_test, make_objective, member,
+    population_evaluator, refine, refine_step, search
+)
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
-from .models.rigid_ring_ratios import RATIO_NAMES, tyre_ratios
-from .scenario import Scenario, build
+from .models.rigid_ring.ratios import RATIO_NAMES, tyre_ratios
+from .scenario import Scenario
+from .models import build
 
 
 @dataclasses.dataclass
@@ -134,7 +137,7 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
     `rigid_ring_ratios.default_bounds`), and the search space takes the same ones (the
     geometry window is sized for the largest cams they allow).
     """
-    from .model import get_model
+    from .models import get_model
 
     geometry = _fit_geometry(scn, free, bounds)
     return build(scn) if geometry is None else get_model(scn.model).build(scn, geometry=geometry)
@@ -142,9 +145,9 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
 
 def _fit_geometry(scn: Scenario, free, bounds: Optional[dict] = None) -> Optional[dict]:
     """{cam name: (lower, upper)} of the free cams of `scn`'s tyre at its load (None: no cam is free)."""
-    from .model import get_model
-    from .models.rigid_ring_geometry import GEOMETRY_NAMES
-    from .models.rigid_ring_ratios import RATIO_NAMES
+    from .models import get_model
+    from .models.rigid_ring.geometry import GEOMETRY_NAMES
+    from .models.rigid_ring.ratios import RATIO_NAMES
 
     cams = [n for n in free if n in GEOMETRY_NAMES + RATIO_NAMES]
     if not cams:
@@ -152,10 +155,10 @@ def _fit_geometry(scn: Scenario, free, bounds: Optional[dict] = None) -> Optiona
     model = get_model(scn.model)
     if not hasattr(model, "with_geometry"):
         raise ValueError(f"free = {cams[0]!r}: model {scn.model} has no enveloping cams")
-    from .models.rigid_ring_geometry import default_bounds as cam_bounds
-    from .models.rigid_ring_ratios import default_bounds as ratio_bounds
-    from .models.rigid_ring_ratios import tyre_ratios
-    from .scenario import load_tyre
+    from .models.rigid_ring.geometry import default_bounds as cam_bounds
+    from .models.rigid_ring.ratios import default_bounds as ratio_bounds
+    from .models.rigid_ring.ratios import tyre_ratios
+    from .models.rigid_ring.load import load_tyre
 
     p, _ = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
     ratios = tyre_ratios(scn, p) if set(cams) & set(RATIO_NAMES) else {}
@@ -173,7 +176,7 @@ def build_for_fit_alike(scns, free, bounds: Optional[dict] = None) -> list:
     (`AbstractTyreModel.build_alike`: one solver, so the fit solves them as one vmapped
     solve; `identify.make_objective`). Scenarios whose free cams' bounds differ (ratios at
     different loads) are built apart."""
-    from .model import get_model
+    from .models import get_model
 
     scns = list(scns)
     out = [None] * len(scns)

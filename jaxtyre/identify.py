@@ -54,7 +54,7 @@ from .distributed import on_main
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
 from .model import solve_stacked, solve_stacked_flat, stack_groups
-from .params import COUPLING_NAMES, PARAM_NAMES, TyreParams
+from .models.rigid_ring.params import COUPLING_NAMES, PARAM_NAMES, TyreParams
 
 PENALTY = 1.0e6
 ALGORITHMS = ("cma-es", "ga")
@@ -123,8 +123,8 @@ class Space:
         `check(names)` validates the names (default: the rigid ring's `check_free`);
         `ratios` {name: value}: the geometry ratios (all six) when any may be free;
         `series` ((a, b), ...): free spring pairs searched as series stiffness and ratio."""
-        from .models.rigid_ring_ratios import RATIO_NAMES, check_ratio_bounds
-        from .models.rigid_ring_ratios import default_bounds as ratio_bounds
+        from .models.rigid_ring.ratios import RATIO_NAMES, check_ratio_bounds
+        from .models.rigid_ring.ratios import default_bounds as ratio_bounds
 
         names = (check if check is not None else check_free)(names)
         bounds = dict(bounds or {})
@@ -187,7 +187,7 @@ class Space:
         plain = {n: v for n, v in vals.items() if n not in dict(self.ratios)}
         p = base.replace(**plain) if plain else base
         if self.ratios:
-            from .models.rigid_ring_ratios import apply_ratios
+            from .models.rigid_ring.ratios import apply_ratios
 
             if load is None:
                 raise ValueError("Space.to_params: the geometry ratios need the test's load")

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .features import FEATURE_NAMES, exact_features, windows
-from .simulate import sample_times
+from .trace import sample_times
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,7 +11,7 @@ model they hold. A model supplies
 | `road_for(scn, profile, params)` | the road representation it needs (the cams' effective road, or the profile itself) |
 | `start(b, params, rig)` | the static (or steady-rolling) state on the rig |
 | `stable_step(scn, params, rig, road)` | the integration step it survives |
-| `solve(b, params, rig, mode)` | the solve to a [`Trace`][jaxtyre.simulate.Trace] |
+| `solve(b, params, rig, mode)` | the solve to a [`Trace`][jaxtyre.trace.Trace] |
 | `build(scn)` | all of the above, validated, as a [`Built`][] |
 | `modes(b)` | natural frequencies, damping and labels of the linearised model |
 
@@ -40,7 +40,7 @@ Adding a model = one module under `models/` and one entry in `MODELS` below.
 from __future__ import annotations
 
 import abc
-from typing import Any, Callable
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -49,9 +49,9 @@ import numpy as np
 
 from .batching import same_leaf
 from .constants import KMH
-from .simulate import Trace
+from .trace import Trace
 
-__all__ = ["AbstractTyreModel", "Built", "Trace", "MODEL_NAMES", "get_model", "build", "modes"]
+__all__ = ["AbstractTyreModel", "Built", "Trace", "modes", "solve_stacked", "solve_stacked_flat", "stack_groups"]
 
 DIFF_MODES = ("reverse", "forward")
 
@@ -208,6 +208,11 @@ class AbstractTyreModel(eqx.Module):
     def default_free(self) -> tuple[str, ...]:
         """The parameters `fit` and `jacobian` take when none are named."""
 
+    def options(self) -> tuple[str, ...]:
+        """The `Scenario` model options (`scenario.MODEL_OPTIONS`) this model reads; `build` refuses
+        any other set away from its default (`scenario.check_common`). Default: none."""
+        return ()
+
     def build_alike(self, scns, geometry: dict | None = None) -> list[Built]:
         """Builds of tests that differ only in speed and load; a model that can make them share
         one `solver` object (the same statics: step, grid, start) does, and `solve_stacked`
@@ -242,35 +247,6 @@ class AbstractTyreModel(eqx.Module):
         if not names:
             raise ValueError("free: at least one parameter is needed")
         return names
-
-
-def _registry() -> dict[str, Callable[[], AbstractTyreModel]]:
-    from .models.flexring_model import FlexRingModel
-    from .models.rigid_ring import MODELS as COUPLINGS
-    from .models.rigid_ring_model import RigidRingModel
-
-    out = {name: (lambda c=c: RigidRingModel(c)) for name, c in COUPLINGS.items()}
-    out["flexring"] = FlexRingModel
-    return out
-
-
-#: The models by name. A new model adds one entry in `_registry`.
-MODEL_NAMES = ("rrt10", "rrt8", "rrt7", "flexring")
-#: The command line's and `Scenario`'s default model.
-DEFAULT_MODEL = "rrt10"
-
-
-def get_model(name: str) -> AbstractTyreModel:
-    """The model registered under `name` (ValueError naming it otherwise)."""
-    reg = _registry()
-    if name not in reg:
-        raise ValueError(f"model = {name!r} is unknown: choose one of {', '.join(reg)}")
-    return reg[name]()
-
-
-def build(scn) -> Built:
-    """Validate a `Scenario` and build it with its model (see `Scenario`)."""
-    return get_model(scn.model).build(scn)
 
 
 def _leaf_sig(b: Built):

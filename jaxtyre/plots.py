@@ -215,7 +215,7 @@ def belt_figure(p, profile, q_static, q_impact, t_impact: float, title: str) -> 
     Left: the whole wheel; right: the contact region at true scale. Coordinates relative to
     the rim centre at each instant (m); the road shown relative to it too.
     """
-    from .models.flexring import RIM_X, RIM_Z, block_tips, nodes
+    from .models.flexring.equations import RIM_X, RIM_Z, block_tips, nodes
 
     fig = Figure(figsize=(11, 4.6))
     axes = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.6]})

@@ -3,7 +3,7 @@ r"""Sensitivity of the identification features to the tyre parameters, and model
 The seed paper raised each of RRT10's ten couplings by 50 %, watched $F_x$ and $F_z$,
 and deleted the least influential ones (RRT10 $\to$ RRT8, RRT7). This module does that
 study and the exact local one, ranks the parameters, maps the least influential to a
-reduced [`Couplings`][jaxtyre.models.rigid_ring.Couplings] and checks the reduced model.
+reduced [`Couplings`][jaxtyre.models.rigid_ring.equations.Couplings] and checks the reduced model.
 
 ## The features
 
@@ -94,7 +94,7 @@ model's peak-to-peak there ($\mathrm{NRMSE}_{F_x}, \mathrm{NRMSE}_{F_z} \le 0.05
 ## Modal sensitivity (`modal_sensitivity`)
 
 $\partial f_m / \partial\ln\theta_i$ (Hz per unit $\ln\theta$) of the natural frequencies of
-`jaxtyre.models.rigid_ring_modes.modes` (unloaded and loaded), by central differences in $\ln\theta$
+`jaxtyre.models.rigid_ring.modes.modes` (unloaded and loaded), by central differences in $\ln\theta$
 (step $10^{-3}$) on the eigen-analysis; a mode is matched by name (the motion carrying
 most of its kinetic energy), the closest frequency among modes of that name.
 """
@@ -113,10 +113,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .features import FEATURE_NAMES, Windows, exact_features, windows as feature_windows_of
-from .models.rigid_ring import ROTATION, Couplings
-from .models.rigid_ring_modes import modes
-from .params import CAM_NAMES, COUPLING_NAMES, GEOMETRY_NAMES, PARAM_NAMES, TyreParams
-from .simulate import Solver, make_simulator, sample_times
+from .models.rigid_ring.equations import ROTATION, Couplings
+from .models.rigid_ring.modes import modes
+from .models.rigid_ring.params import CAM_NAMES, COUPLING_NAMES, GEOMETRY_NAMES, PARAM_NAMES, TyreParams
+from .models.rigid_ring.simulate import Solver, make_simulator
+from .trace import sample_times
 
 #: The seed's perturbation: each parameter multiplied by 1.5.
 PERTURB_FACTOR = 1.5
@@ -205,8 +206,8 @@ def simulator(b, cfg: Couplings | None = None, mode: str = "reverse", params=Non
     scn = b.scenario
     solver = getattr(b.solver, "spec", None) or (Solver() if scn.dt is None else Solver(dt=scn.dt))
     if params is not None and solver.kind == "fixed" and solver.method == "rkc":
-        from .scenario import STABILITY_MARGIN, cheapest_step, spectrum
-        from .rkc import stages_for
+        from .models.rigid_ring.step import STABILITY_MARGIN, cheapest_step, spectrum
+        from .models.rigid_ring.rkc import stages_for
 
         ev = spectrum(params, b.cfg if cfg is None else cfg, scn.load)
         need = stages_for(ev, solver.dt, STABILITY_MARGIN)

@@ -24,7 +24,8 @@ def cli(*args) -> tuple[int, str, str]:
 def synthetic_rrt7_test(folder) -> str:
     """A measured CSV made by RRT7 with other couplings (k_x 2e6, k_vr 8e5, c_z 400), 0.2 s cleat at
     1 kHz, written into `folder`; returns its path (a tiny fit target the nominal tyre misses)."""
-    from jaxtyre.scenario import Scenario, simulate
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.simulate import simulate
 
     alt = folder / "alt.toml"
     alt.write_text("k_x = 2.0e6\nk_vr = 8.0e5\nc_z = 400.0\n")

@@ -1,4 +1,4 @@
-"""The area contact (`jaxtyre.models.area_contact`, `--contact area`): independent facts only.
+"""The area contact (`jaxtyre.models.rigid_ring.area_contact`, `--contact area`): independent facts only.
 
 The flat-road table against the circle segment's closed form; a flat road (at any level) gives
 w = its height, slope 0; a step's effective road is monotone and bounded by the step and reaches
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from jaxtyre import road
-from jaxtyre.models.area_contact import area_contact, flat_table, half_window
+from jaxtyre.models.rigid_ring.area_contact import area_contact, flat_table, half_window
 
 R, A_HALF = 0.33909, 0.079  # m: frey_ps2's unloaded radius and contact half length (about)
 K = half_window(R, 0.0093 + 0.0105, 0.0005)  # one window for every road here (one compilation)

@@ -8,7 +8,7 @@ import jaxtyre as jt
 from jaxtyre.batching import in_axes, same_leaf, varies
 from jaxtyre.fit import build_for_fit
 from jaxtyre.identify import Space
-from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+from jaxtyre.models.rigid_ring.ratios import tyre_ratios
 
 
 def test_varies_follows_the_data_flow():

@@ -85,7 +85,7 @@ def test_stacked_objective_matches_the_tests_built_apart(alike, apart):
 
     base = alike[0].params
     geometry = dict((n, (lo, hi)) for n, lo, hi in alike[0].model.geometry)
-    from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+    from jaxtyre.models.rigid_ring.ratios import tyre_ratios
 
     space = Space.make(base, FREE, geometry, check=alike[0].model.check_free,
                        ratios=tyre_ratios(alike[0].scenario, base))
@@ -140,7 +140,7 @@ def test_flat_population_batch_matches_the_nested_one(which, alike, alike_no_cam
     objective mapped member by member (`jax.vmap(f)`: the tests as a `vmap` inside each member),
     and the flat batch's fallback for leaves too large to tile."""
     import jaxtyre.model as model
-    from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+    from jaxtyre.models.rigid_ring.ratios import tyre_ratios
 
     alike, free = (alike, FREE) if which == "cams free" else (alike_no_cams, ("k_vr", "c_vr", "k_z"))
 

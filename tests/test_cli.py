@@ -19,7 +19,7 @@ import jax
 import numpy as np
 import pytest
 
-from jaxtyre.simulate import DEFAULT_DT
+from jaxtyre.models.rigid_ring.simulate import DEFAULT_DT
 
 # Start JAX's backend now, outside any captured stream: a backend's one-time start-up
 # warning (printed on some machines) must not count as a line of a command's stderr.
@@ -259,7 +259,8 @@ def test_quarter_car_from_params_file(tmp_path):
 
     (Checked on the built scenario, without a solve: test_quarter_car_bump runs the rig.)
     """
-    from jaxtyre.scenario import Scenario, build
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models import build
 
     qc = tmp_path / "qc.toml"
     qc.write_text("m_body = 400.0\nk_susp = 30000.0\nc_susp = 2000.0\nm_unsprung = 45.0\n")
@@ -285,7 +286,8 @@ def test_default_step_adapts_to_a_stiff_tyre(tmp_path):
 
 def test_light_load_is_no_quarter_car_error_on_the_fixed_axle():
     """frey_ps2's quarter car cannot carry 300 N (body mass < 0); the fixed axle does not need it."""
-    from jaxtyre.scenario import Scenario, build
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models import build
 
     b = build(Scenario(load=300.0, dt=5e-6, duration=0.3, sample_rate=1000.0))
     assert b.qc is None and b.scenario.load == 300.0
@@ -472,11 +474,12 @@ def test_step_limit_is_the_linearised_tyres_fastest_mode():
     """The step rule: RKC2 takes the fewest stages whose polynomial holds twice every eigenvalue of
     the loaded linearisation (as jaxtyre.modes has it) and the sliding rate 1/tau_s, the stiff ones
     damped; an explicit --dt no stage count can hold is refused with one that can."""
-    from jaxtyre import rkc
-    from jaxtyre.models.rigid_ring import MODELS, TAU_SLIDE
-    from jaxtyre.models.rigid_ring_modes import linearise
-    from jaxtyre.scenario import STABILITY_MARGIN, Scenario, fastest_rate, step_stages
-    from jaxtyre.tyres import tyre
+    from jaxtyre.models.rigid_ring import rkc
+    from jaxtyre.models.rigid_ring.equations import MODELS, TAU_SLIDE
+    from jaxtyre.models.rigid_ring.modes import linearise
+    from jaxtyre.models.rigid_ring.step import STABILITY_MARGIN, fastest_rate, step_stages
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models.rigid_ring.tyres import tyre
 
     p, cfg = tyre("frey_ps2", LOAD), MODELS["rrt10"]
     a, _ = linearise(p, cfg, "loaded", LOAD)

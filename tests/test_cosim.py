@@ -1,4 +1,4 @@
-"""jaxtyre.cosim: the step interface driven by a quarter car written outside jaxtyre.
+"""jaxtyre.models.rigid_ring.cosim: the step interface driven by a quarter car written outside jaxtyre.
 
 The quarter car below is plain NumPy: body and rim masses, suspension spring and damper, the
 wheel's spin, its own integrator (semi-implicit Euler at the coupling step, the tyre's forces
@@ -14,9 +14,9 @@ import pytest
 
 import jax
 import jaxtyre as jt
-from jaxtyre import cosim
+from jaxtyre.models.rigid_ring import cosim
 from jaxtyre.constants import G
-from jaxtyre.models.rigid_ring import static_deflection
+from jaxtyre.models.rigid_ring.equations import static_deflection
 
 SPEED_KMH, LOAD, DURATION, T_OBSTACLE = 20.0, 5778.0, 0.4, 0.2
 SAMPLE = 5e-4  # s, the built-in trace's output interval (2000 Hz)

@@ -70,7 +70,7 @@ def test_vector_width_does_not_change_the_forces():
     import numpy as np
 
     import jaxtyre as jt
-    from jaxtyre.params import COUPLING_NAMES
+    from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
 
     b = jt.build(jt.Scenario(duration=0.12, sample_rate=1000.0))
     k = np.array([0.8, 1.0, 1.25])  # three members: the couplings scaled together

@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 import jaxtyre  # noqa: F401  (float64)
-from jaxtyre.models.rigid_ring import G, RRT8, RRT10
-from jaxtyre.rigs import Drive, FixedAxle
-from jaxtyre.simulate import make_simulator
-from jaxtyre.tyres import tyre
+from jaxtyre.models.rigid_ring.equations import G, RRT8, RRT10
+from jaxtyre.rigs import Drive
+from jaxtyre.models.rigid_ring.rigs import FixedAxle
+from jaxtyre.models.rigid_ring.simulate import make_simulator
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 from helpers import cli
 

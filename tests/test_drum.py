@@ -14,8 +14,9 @@ from helpers import cli
 
 from jaxtyre import road
 from jaxtyre.road.drum import contact_ratio, on_drum, sag
-from jaxtyre.scenario import Scenario, build
-from jaxtyre.tyres import tyre
+from jaxtyre.scenario import Scenario
+from jaxtyre.models import build
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 LOAD = 5778.0
 
@@ -94,8 +95,8 @@ def test_drum_trace_tends_to_the_flat_trace():
     """rig drum with R = inf is the fixed axle bit for bit (its start and its right-hand side on the
     cleat, at states off equilibrium); the trace at R = 1e9 m is that at R = inf within 1e-9 of the
     peak (both rigs passed to one compiled solve)."""
-    from jaxtyre.models.rigid_ring import RRT10
-    from jaxtyre.rigs import FixedAxle
+    from jaxtyre.models.rigid_ring.equations import RRT10
+    from jaxtyre.models.rigid_ring.rigs import FixedAxle
 
     base = Scenario(rig="drum", drum_radius=1e9, duration=0.1, t_obstacle=0.05, sample_rate=1000.0)
     b = build(base)
@@ -153,7 +154,7 @@ def test_static_contact_length_two_circles(name):
 def test_flexring_contact_road_on_drum():
     """The blocks' road on a drum: the profile less R - sqrt(R^2 - (x - x_rim)^2); curvature 0 is the
     flat road exactly."""
-    from jaxtyre.flexring_scenario import contact_road
+    from jaxtyre.models.flexring.scenario import contact_road
 
     prof = road.cleat(height=0.0095, length=0.019, margin=0.5)
     flat = contact_road(prof, 0.004)

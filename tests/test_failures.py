@@ -1,7 +1,7 @@
 """Failed simulations (`jaxtyre.failure`, exit status 3 of the command line).
 
 A simulation that runs but cannot give a usable trace (a force non-finite or beyond
-`jaxtyre.simulate.MAX_FORCE`, or the solver stopped) ends `jaxtyre simulate` with exit
+`jaxtyre.trace.MAX_FORCE`, or the solver stopped) ends `jaxtyre simulate` with exit
 status 3 and exactly one stderr line naming the force, its value and the time; the trace
 is withheld (no trace.csv, no trace.png) and summary.json says `"ok": false` with that
 line as `"failure"`. Three ways to get there: a road, a stiffness, a step. The commands
@@ -19,7 +19,7 @@ import pytest
 
 from jaxtyre.cli import EXIT_SIMULATION_FAILED
 from jaxtyre.failure import SimulationFailed, check_trace, describe_failure
-from jaxtyre.simulate import MAX_FORCE
+from jaxtyre.trace import MAX_FORCE
 
 jax.devices()  # start the backend outside the captured streams (see test_cli.py)
 

@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 
 import jaxtyre  # noqa: F401
-from jaxtyre.flexring_scenario import build_flex, simulate_flex
-from jaxtyre.flexring_sim import make_flex_simulator
-from jaxtyre.models import flexring as fr
-from jaxtyre.models.flexring_params import vertical_stiffness
-from jaxtyre.models.flexring_static import ring_modes
-from jaxtyre.models.flexring_tyres import flexring_tyre, static_facts
+from jaxtyre.models.flexring.scenario import build_flex, simulate_flex
+from jaxtyre.models.flexring.integrator import make_flex_simulator
+from jaxtyre.models.flexring import equations as fr
+from jaxtyre.models.flexring.params import vertical_stiffness
+from jaxtyre.models.flexring.static import ring_modes
+from jaxtyre.models.flexring.tyres import flexring_tyre, static_facts
 from jaxtyre.scenario import Scenario
-from jaxtyre.tyres import REFERENCE_LOADS, TYRE_NAMES, tyre
+from jaxtyre.models.rigid_ring.tyres import REFERENCE_LOADS, TYRE_NAMES, tyre
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +152,7 @@ def test_banded_jacobians_equal_the_dense_ones(cleat):
     the state as it is and relabelled so that the contact window wraps past node 0; the node
     block really is banded (`BAND` nodes), and the stiffness from the Newton Jacobian
     (`stiffness_from`) is the one differentiated directly."""
-    from jaxtyre.models import flexring_static as st
+    from jaxtyre.models.flexring import static as st
 
     _, _, b = cleat
     p, road = b["params"], b["road"]
@@ -265,7 +265,7 @@ def test_contact_length_against_pressure_area():
     than the chord 2 sqrt(2 r d - d^2) of the unloaded tread circle cut by the road (the belt,
     nearly inextensible, bulges beside the patch instead of flattening to the chord).
     """
-    from jaxtyre.tyres import FREY
+    from jaxtyre.models.rigid_ring.tyres import FREY
 
     p = flexring_tyre("frey_ps2")
     facts = {load: static_facts(p, load) for load in (4000.0, 7000.0)}
@@ -345,7 +345,7 @@ def test_smoother_than_a_point_contact(cleat):
     """A point follower on the raw profile (the rigid ring without its cams) jumps at the
     cleat's edges; the flexible belt spreads the 19 mm cleat over its ~100 mm patch."""
     from jaxtyre.road.envelope import EffectiveRoad
-    from jaxtyre.scenario import build
+    from jaxtyre.models import build
 
     cols, _, _ = cleat
     rb = build(Scenario(model="rrt10"))
@@ -419,8 +419,8 @@ def test_simulate_flexring_bad_input(tmp_path, args, needle):
 def _static_shares(p, load):
     """Static solve at `load`: (deflection, belt centroid rise over the rim, tread compression at the
     patch centre, force-weighted mean tread compression, blocks in contact), all from the solved state."""
-    from jaxtyre.models.flexring_static import static_solve
-    from jaxtyre.models.flexring_tyres import flat_road
+    from jaxtyre.models.flexring.static import static_solve
+    from jaxtyre.models.flexring.tyres import flat_road
 
     road = flat_road()
     q, info = static_solve(p, road, load)
@@ -440,7 +440,7 @@ def test_blocks_from_eq3_and_in_parallel_the_rigid_ring_contact(name):
     own patch 2a x w): within 8 % (the ring's patch differs from the rigid ring's 2a by up to 13 %,
     test_contact_length_against_pressure_area, and the count is an integer of 30-40; measured
     -4.8 .. +5.9 %)."""
-    from jaxtyre.tyres import TREADS
+    from jaxtyre.models.rigid_ring.tyres import TREADS
 
     p = flexring_tyre(name)
     w = TREADS[name].width

@@ -1,4 +1,4 @@
-"""The flexible ring batch (`jaxtyre.models.flexring_batch`): many runs of one build at once.
+"""The flexible ring batch (`jaxtyre.models.flexring.batch`): many runs of one build at once.
 
 - every member of a batch over loads, speeds and belt phases is the single run of its own
   build (same start, step and trace; batched arithmetic may differ in the last bits only);
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import jaxtyre as jt
-from jaxtyre.models.flexring_batch import build_batch, stack_members
+from jaxtyre.models.flexring.batch import build_batch, stack_members
 
 SEG = 50
 DUR = 0.05
@@ -38,9 +38,9 @@ def _single(b, load, theta):
     `theta` has (the rig carrying `load`, `static_solve(..., theta=)`)."""
     import equinox as eqx
 
-    from jaxtyre.flexring_sim import rolling_start
-    from jaxtyre.models.flexring_model import FlexStart
-    from jaxtyre.models.flexring_static import static_solve
+    from jaxtyre.models.flexring.integrator import rolling_start
+    from jaxtyre.models.flexring.model import FlexStart
+    from jaxtyre.models.flexring.static import static_solve
 
     p, V = b.params, b.scenario.speed
     rig = eqx.tree_at(lambda r: r.load, b.rig, load)
@@ -87,8 +87,8 @@ def test_settled_start_is_the_traced_start(built):
     import equinox as eqx
     import jax
 
-    from jaxtyre.models.flexring_model import settled_start, steady_start
-    from jaxtyre.models.flexring_static import static_solve
+    from jaxtyre.models.flexring.model import settled_start, steady_start
+    from jaxtyre.models.flexring.static import static_solve
 
     p, V = built.params, built.scenario.speed
     rig = eqx.tree_at(lambda r: r.load, built.rig, 5000.0)
@@ -147,7 +147,7 @@ import jax
 jax.config.update("jax_num_cpu_devices", 2)
 import numpy as np
 import jaxtyre as jt
-from jaxtyre.models.flexring_batch import build_batch
+from jaxtyre.models.flexring.batch import build_batch
 b = jt.build(jt.Scenario(model="flexring", segments=50, duration=0.02, t_obstacle=0.02, speed_kmh=30.0))
 loads = [5778.0, 4000.0, 5778.0, 4000.0]  # members 0, 1 on the first device, their twins 2, 3 on the second
 fb = build_batch(b, loads=loads)

@@ -1,4 +1,4 @@
-"""The implicit belt extension (`models.flexring_extension`, the `"imex"` scheme of `flexring_sim`).
+"""The implicit belt extension (`models.flexring_extension`, the `"imex"` scheme of `models.flexring.integrator`).
 
 Independent facts:
 - the closed-form inverse of the round belt's circulant equals the matrix inverse, and the
@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 import jaxtyre  # noqa: F401
-from jaxtyre.flexring_scenario import build_flex
-from jaxtyre.flexring_sim import make_flex_simulator
-from jaxtyre.models import flexring as fr
-from jaxtyre.models import flexring_extension as fe
-from jaxtyre.models.flexring_static import longest_step
+from jaxtyre.models.flexring.scenario import build_flex
+from jaxtyre.models.flexring.integrator import make_flex_simulator
+from jaxtyre.models.flexring import equations as fr
+from jaxtyre.models.flexring import extension as fe
+from jaxtyre.models.flexring.static import longest_step
 from jaxtyre.scenario import Scenario
 
 DURATION = 0.1  # s: the lead-in and the cleat's impact (its peak Fz at 0.0745 s)

@@ -23,11 +23,11 @@ import numpy as np
 import pytest
 
 import jaxtyre  # noqa: F401  (float64)
-from jaxtyre.flexring_sim import RigSpec, make_flex_simulator, rolling_start
-from jaxtyre.models.flexring import RIM_THETA, ContactRoad
-from jaxtyre.models.flexring_static import static_solve
-from jaxtyre.models.flexring_tyres import flexring_tyre
-from jaxtyre.tyres import tyre
+from jaxtyre.models.flexring.integrator import RigSpec, make_flex_simulator, rolling_start
+from jaxtyre.models.flexring.equations import RIM_THETA, ContactRoad
+from jaxtyre.models.flexring.static import static_solve
+from jaxtyre.models.flexring.tyres import flexring_tyre
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 KAPPA = 0.005
 FREE_S, SLIP_S = 0.25, 0.8  # s: 1.4 and 4.4 m at 20 km/h (the 63 % distance is 0.5-0.6 m)

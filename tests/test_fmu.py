@@ -3,7 +3,7 @@
 A fixed-axle host: the FMU's height input held at 0 (the static position under `load`), the
 speed constant, and the rim's spin either free (the FMU's own rim, as the rig's) or the host's
 (constant, V / r_eff: the rig with `--slip-ratio 0 --slip-time 0`). Constant inputs leave no
-coupling error: the traces agree with `jaxtyre.scenario.simulate` to round-off (measured 1e-10 N).
+coupling error: the traces agree with `jaxtyre.simulate.simulate` to round-off (measured 1e-10 N).
 """
 
 import numpy as np
@@ -14,7 +14,8 @@ pytest.importorskip("pythonfmu")
 
 import jaxtyre as jt  # noqa: E402
 from jaxtyre import fmu  # noqa: E402
-from jaxtyre.scenario import Scenario, simulate  # noqa: E402
+from jaxtyre.scenario import Scenario
+from jaxtyre.simulate import simulate  # noqa: E402
 
 SPEED_KMH, LOAD, DURATION, T_OBSTACLE, STEP = 20.0, 5778.0, 0.3, 0.15, 5e-4
 

@@ -54,10 +54,10 @@ from hypothesis import strategies as st
 from jaxtyre.cli import main
 from jaxtyre.identify import load_bounds
 from jaxtyre.measurement import REQUIRED, TEST_OPTIONS, parse_measured_arg, read_measured
-from jaxtyre.paramfile import load_params_file, write_params_file
-from jaxtyre.params import MAY_BE_ZERO, PARAM_NAMES, QUARTER_CAR_NAMES
+from jaxtyre.models.rigid_ring.paramfile import load_params_file, write_params_file
+from jaxtyre.models.rigid_ring.params import MAY_BE_ZERO, PARAM_NAMES, QUARTER_CAR_NAMES
 from jaxtyre.road.profiles import DEFAULT_DX, from_csv
-from jaxtyre.tyres import tyre
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 # Start JAX's backend outside any captured stream (as test_cli.py): a one-time start-up
 # warning must not count as a line of a command's stderr.

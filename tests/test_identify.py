@@ -18,8 +18,9 @@ import jaxtyre  # noqa: F401
 from jaxtyre.cli import main
 from jaxtyre.fit import FitOptions, build_tests
 from jaxtyre.identify import PENALTY, Space, make_objective, population_evaluator, search
-from jaxtyre.scenario import Scenario, simulate
-from jaxtyre.tyres import tyre
+from jaxtyre.scenario import Scenario
+from jaxtyre.simulate import simulate
+from jaxtyre.models.rigid_ring.tyres import tyre
 
 SHORT = dict(duration=0.3, t_obstacle=0.15, sample_rate=1000.0, dt=1e-4)
 TRUTH = {"k_x": 1.2, "c_z": 1.3, "k_vr": 0.9, "c_cr": 0.8}  # factors on frey_ps2
@@ -29,7 +30,7 @@ TRUTH = {"k_x": 1.2, "c_z": 1.3, "k_vr": 0.9, "c_cr": 0.8}  # factors on frey_ps
 def measured(tmp_path_factory):
     """Clean and noisy synthetic tests and the truth parameter file."""
     d = tmp_path_factory.mktemp("meas")
-    from jaxtyre.tyres import tyre
+    from jaxtyre.models.rigid_ring.tyres import tyre
 
     base = tyre("frey_ps2", 5778.0)
     truth = d / "truth.toml"

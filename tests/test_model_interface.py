@@ -139,9 +139,9 @@ def test_library_errors_name_the_field():
 
 
 def test_every_registered_model_is_named_and_implements_the_interface():
-    from jaxtyre.model import _registry
+    from jaxtyre.models import MODELS
 
-    reg = _registry()
+    reg = MODELS
     assert tuple(reg) == jt.MODEL_NAMES
     for name, make in reg.items():
         m = make()

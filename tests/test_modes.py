@@ -1,4 +1,4 @@
-"""jaxtyre.models.rigid_ring_modes, jaxtyre.modes and the `jaxtyre modes` command.
+"""jaxtyre.models.rigid_ring.modes, jaxtyre.modes and the `jaxtyre modes` command.
 
 The unloaded (clamped-rim) frequencies are checked against an independent,
 hand-built mass and stiffness matrix (scipy.linalg.eigh), and the TNO tyre's
@@ -16,9 +16,9 @@ import pytest
 import scipy.linalg
 
 import jaxtyre  # noqa: F401  (float64)
-from jaxtyre.models.rigid_ring import MODELS
-from jaxtyre.models.rigid_ring_modes import DAMPERS, find, modes
-from jaxtyre.tyres import TYRE_NAMES, tyre
+from jaxtyre.models.rigid_ring.equations import MODELS
+from jaxtyre.models.rigid_ring.modes import DAMPERS, find, modes
+from jaxtyre.models.rigid_ring.tyres import TYRE_NAMES, tyre
 
 # Start JAX's backend now, outside any captured stream: a backend's one-time start-up
 # warning (printed on some machines) must not count as a line of a command's stderr.
@@ -214,7 +214,7 @@ def test_loaded_modes_exist_finite_positive(name, model):
 @pytest.mark.parametrize("seed", range(5))
 def test_degenerate_subspace_basis_is_independent_of_the_input_basis(seed):
     """Two pure motions mixed by a random unitary matrix come back as the two pure motions."""
-    from jaxtyre.models.rigid_ring_modes import _aligned_basis
+    from jaxtyre.models.rigid_ring.modes import _aligned_basis
 
     rng = np.random.default_rng(seed)
     n = 6

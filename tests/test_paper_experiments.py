@@ -22,7 +22,8 @@ from jaxtyre.cli import main, write_csv
 from jaxtyre.experiments import DESCRIPTIONS, EXPERIMENTS
 from jaxtyre.experiments import paper_fit as PF
 from jaxtyre.experiments import paper_quarter_car as PQ
-from jaxtyre.scenario import Scenario, simulate
+from jaxtyre.scenario import Scenario
+from jaxtyre.simulate import simulate
 
 REF_FILE = os.path.join(PF.REFERENCE_DIR, "cleat_10kmh_5778N.csv")
 
@@ -151,9 +152,9 @@ def test_quarter_car_comparison_on_a_cleat_is_physical():
     shakes far more than the sprung body, and the table holds one row per model and channel."""
     s = PQ.settings(duration=0.45, models="rrt8")
     s = PQ.dataclasses.replace(s, t_obstacle=0.2, obstacles=("cleat",))
-    from jaxtyre.tyres import tyre
+    from jaxtyre.models.rigid_ring.tyres import tyre
 
-    from jaxtyre.models.rigid_ring_ratios import ratios_of
+    from jaxtyre.models.rigid_ring.ratios import ratios_of
 
     p = tyre("frey_ps2", PQ.LOAD_N)
     values = {**p.to_dict(), **ratios_of(p, PQ.LOAD_N, "frey_ps2"), "q_ra1": 0.5}  # couplings and geometry

@@ -11,12 +11,10 @@ import numpy as np
 import pytest
 
 import jaxtyre  # noqa: F401  (float64)
-from jaxtyre.models.rigid_ring import (
-    G, MODELS, RRT8, RRT10, TyreState, static_deflection, tyre_energy,
-)
-from jaxtyre.rigs import FixedAxle, QuarterCar, RigState, Setup, State
-from jaxtyre.simulate import Solver, make_simulator
-from jaxtyre.tyres import quarter_car, tyre
+from jaxtyre.models.rigid_ring.equations import G, MODELS, RRT8, RRT10, TyreState, static_deflection, tyre_energy
+from jaxtyre.models.rigid_ring.rigs import FixedAxle, QuarterCar, RigState, Setup, State
+from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator
+from jaxtyre.models.rigid_ring.tyres import quarter_car, tyre
 
 LOAD = 5778.0
 V = 10 / 3.6

@@ -1,4 +1,4 @@
-"""The enveloping cams inside the solve (`jaxtyre.models.rigid_ring_geometry`).
+"""The enveloping cams inside the solve (`jaxtyre.models.rigid_ring.geometry`).
 
 Independent checks: the windowed effective road against the full-profile envelope built
 once (`road.envelope`, itself checked against the seed's basic curve in test_road.py);
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import jaxtyre as jt
-from jaxtyre.models.rigid_ring import RRT10
-from jaxtyre.models.rigid_ring_geometry import GEOMETRY_NAMES, default_bounds, effective_road
-from jaxtyre.models.rigid_ring_model import RigidRingModel
+from jaxtyre.models.rigid_ring.equations import RRT10
+from jaxtyre.models.rigid_ring.geometry import GEOMETRY_NAMES, default_bounds, effective_road
+from jaxtyre.models.rigid_ring.model import RigidRingModel
 
 SCN = jt.Scenario(duration=0.3, sample_rate=1000.0)
 

@@ -1,4 +1,4 @@
-"""The enveloping geometry in MF-Swift's dimensionless form (`jaxtyre.models.rigid_ring_ratios`)
+"""The enveloping geometry in MF-Swift's dimensionless form (`jaxtyre.models.rigid_ring.ratios`)
 and the run-based cam kernel (`road.envelope.envelope_runs`).
 
 Independent checks: the run kernel against the dense grid max of `road.envelope` on a cleat,
@@ -22,9 +22,9 @@ from helpers import cli
 import jaxtyre as jt
 from jaxtyre import road
 from jaxtyre.constants import G
-from jaxtyre.models.rigid_ring_ratios import RATIO_NAMES, apply_ratios, ratios_of
+from jaxtyre.models.rigid_ring.ratios import RATIO_NAMES, apply_ratios, ratios_of
 from jaxtyre.road.envelope import CamRuns, envelope_runs
-from jaxtyre.tyres import TNO, tyre
+from jaxtyre.models.rigid_ring.tyres import TNO, tyre
 
 
 def _profiles():
@@ -94,7 +94,7 @@ SCN = jt.Scenario(duration=0.3, sample_rate=1000.0)
 def test_objective_gradient_in_each_ratio_against_central_differences():
     from jaxtyre.fit import build_for_fit
     from jaxtyre.identify import Space, build_test, make_objective
-    from jaxtyre.models.rigid_ring_ratios import tyre_ratios
+    from jaxtyre.models.rigid_ring.ratios import tyre_ratios
 
     free = ("k_z",) + RATIO_NAMES
     b = build_for_fit(SCN, free)
@@ -120,8 +120,8 @@ def test_objective_gradient_in_each_ratio_against_central_differences():
 def test_fitted_geometry_is_used_at_another_load(tmp_path):
     """A parameter file's [geometry] rebuilds the cams and the contact half length at the run's load
     (over the file's flat lengths), and reads back exactly."""
-    from jaxtyre.paramfile import load_params_file, write_params_file
-    from jaxtyre.scenario import load_tyre
+    from jaxtyre.models.rigid_ring.paramfile import load_params_file, write_params_file
+    from jaxtyre.models.rigid_ring.load import load_tyre
 
     p = tyre("frey_ps2", 5778.0)
     geo = {**ratios_of(p, 5778.0, "frey_ps2"), "ellips_shift": 1.7, "q_ra1": 0.25, "ellips_order": 1.9}
@@ -131,7 +131,7 @@ def test_fitted_geometry_is_used_at_another_load(tmp_path):
     assert {n: d[n] for n in RATIO_NAMES} == geo
     q, _ = load_tyre("frey_ps2", 4000.0, str(path))
     r0 = float(p.r_free)
-    from jaxtyre.models.rigid_ring import static_deflection
+    from jaxtyre.models.rigid_ring.equations import static_deflection
 
     rho = float(static_deflection(q, 4000.0))
     a = r0 * (geo["q_ra2"] * rho / r0 + geo["q_ra1"] * math.sqrt(rho / r0))
@@ -172,8 +172,8 @@ def test_bad_geometry_in_a_parameter_file(tmp_path, text, word):
     ({"ellips_shift": (0.5, 2.0), "l_s": (0.03, 0.2)}, "not both"),
 ])
 def test_bad_geometry_bounds(bounds, word):
-    from jaxtyre.models.rigid_ring import RRT10
-    from jaxtyre.models.rigid_ring_model import RigidRingModel
+    from jaxtyre.models.rigid_ring.equations import RRT10
+    from jaxtyre.models.rigid_ring.model import RigidRingModel
 
     with pytest.raises(ValueError, match=word):
         RigidRingModel(RRT10).build(SCN, geometry=bounds)

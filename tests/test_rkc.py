@@ -1,4 +1,4 @@
-"""RKC2 (jaxtyre.rkc) against closed forms: the stability polynomial, the order, the stage choice."""
+"""RKC2 (jaxtyre.models.rigid_ring.rkc) against closed forms: the stability polynomial, the order, the stage choice."""
 
 import math
 
@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxtyre import rkc
-from jaxtyre.rkc import RKC2
+from jaxtyre.models.rigid_ring import rkc
+from jaxtyre.models.rigid_ring.rkc import RKC2
 
 
 def _solve(f, y0, t1, h, stages, ts=None, adjoint=diffrax.RecursiveCheckpointAdjoint()):

@@ -102,7 +102,9 @@ def test_cleat_files_build_the_same_test_as_the_builtin_cleat(cleat_files):
     """Through `scenario.build_road`: the wheel starts at the file's first x, the built-in cleat
     is passed at t_obstacle = lead / speed; the effective roads agree sample for sample, so
     the solves are the same (the CLI runs are in the report: peaks within 1e-14)."""
-    from jaxtyre.scenario import Scenario, build_road, load_tyre
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models.rigid_ring.roads import build_road
+    from jaxtyre.models.rigid_ring.load import load_tyre
 
     p, _ = load_tyre("frey_ps2", 5778.0)
     speed = 10.0
@@ -124,7 +126,9 @@ def test_cleat_files_build_the_same_test_as_the_builtin_cleat(cleat_files):
 
 
 def test_crg_v_only_for_crg_roads(cleat_files):
-    from jaxtyre.scenario import Scenario, build_road, load_tyre
+    from jaxtyre.scenario import Scenario
+    from jaxtyre.models.rigid_ring.roads import build_road
+    from jaxtyre.models.rigid_ring.load import load_tyre
 
     p, _ = load_tyre("frey_ps2", 5778.0)
     with pytest.raises(ValueError, match=r"crg_v = 0.5 applies to OpenCRG roads \(.crg\) only"):

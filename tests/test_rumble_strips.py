@@ -16,9 +16,10 @@ import jaxtyre  # noqa: F401  (float64)
 from jaxtyre import road
 from jaxtyre.experiments import EXPERIMENTS
 from jaxtyre.experiments import rumble_strips as R
-from jaxtyre.models.rigid_ring import RRT10
-from jaxtyre.scenario import Scenario, build
-from jaxtyre.simulate import Solver, make_simulator
+from jaxtyre.models.rigid_ring.equations import RRT10
+from jaxtyre.scenario import Scenario
+from jaxtyre.models import build
+from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator
 
 
 # --------------------------------------------------------------------------
@@ -128,9 +129,9 @@ def drop():
     variant in one vmapped call of the ordinary quarter car."""
     import jax
     import jax.numpy as jnp
-    from jaxtyre.models.rigid_ring import TyreState
-    from jaxtyre.rigs import QuarterCar, RigState, Setup, State
-    from jaxtyre.simulate import Solver, make_simulator
+    from jaxtyre.models.rigid_ring.equations import TyreState
+    from jaxtyre.models.rigid_ring.rigs import QuarterCar, RigState, Setup, State
+    from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator
 
     V = 1.0
     p, _ = R.van_tyre()
@@ -283,7 +284,7 @@ def study():
 def test_flexring_block_road_cut_equals_the_shorter_strip():
     """The flexible ring's road of N grooves (the longest strip's block road, cut after groove N) is
     `flexring_scenario.contact_road` of the N-groove strip (the milled profile averaged over a block)."""
-    from jaxtyre.flexring_scenario import contact_road
+    from jaxtyre.models.flexring.scenario import contact_road
 
     pitch = 4.2e-3
     x0, rows = R.flex_roads(0.015, [2, 4], R.DEFAULT_PERIOD, pitch)
@@ -303,10 +304,10 @@ def test_flexring_body_bounce_matches_the_two_dof_closed_form(study):
     (two static solves at the load +-2 %). (At walking speed the blocks' stick in the patch makes the ring's
     vertical spring hysteretic: the decay is then no longer one linear mode.)"""
     import jax.numpy as jnp
-    from jaxtyre.flexring_sim import FlexRig
-    from jaxtyre.models.flexring import BODY_Z
-    from jaxtyre.models.flexring_static import static_solve
-    from jaxtyre.models.flexring_tyres import flat_road
+    from jaxtyre.models.flexring.integrator import FlexRig
+    from jaxtyre.models.flexring.equations import BODY_Z
+    from jaxtyre.models.flexring.static import static_solve
+    from jaxtyre.models.flexring.tyres import flat_road
 
     pf = R.flex_van(FLEX_SEG)
     q = R.NOMINAL_CORNER
@@ -390,10 +391,10 @@ def test_flexring_batch_equals_a_single_run(study):
     padded) equals one plain `flexring_sim.make_flex_simulator` run on its own strip's block road, started by
     a static solve at its own start position."""
     import jax
-    from jaxtyre.flexring_scenario import contact_road
-    from jaxtyre.flexring_sim import RigSpec, make_flex_simulator, rolling_start
-    from jaxtyre.models.flexring_static import static_solve
-    from jaxtyre.models.flexring_tyres import flat_road
+    from jaxtyre.models.flexring.scenario import contact_road
+    from jaxtyre.models.flexring.integrator import RigSpec, make_flex_simulator, rolling_start
+    from jaxtyre.models.flexring.static import static_solve
+    from jaxtyre.models.flexring.tyres import flat_road
 
     cases, res = study
     fx = res["flexring"]

@@ -17,9 +17,10 @@ import jaxtyre  # noqa: F401  (float64)
 from jaxtyre import sensitivity as S
 from jaxtyre.cli import main
 from jaxtyre.features import FEATURE_NAMES, exact_features
-from jaxtyre.models.rigid_ring import RRT8, RRT10, ROTATION
-from jaxtyre.params import COUPLING_NAMES
-from jaxtyre.scenario import Scenario, build
+from jaxtyre.models.rigid_ring.equations import RRT8, RRT10, ROTATION
+from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
+from jaxtyre.scenario import Scenario
+from jaxtyre.models import build
 
 SHORT = dict(duration=0.3, t_obstacle=0.15, sample_rate=2000.0)
 CLI_SHORT = ["--duration", "0.3", "--t-obstacle", "0.15", "--sample-rate", "2000"]

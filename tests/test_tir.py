@@ -30,10 +30,10 @@ from hypothesis import strategies as st
 
 import jaxtyre  # noqa: F401  (float64)
 from jaxtyre.io import tir
-from jaxtyre.io.tir import (fitted_facts, fitted_tir, parse_tir, read_tir, rigid_ring_facts, tno_facts,
-                            tyre_from_tir)
-from jaxtyre.params import PARAM_NAMES
-from jaxtyre.tyres import TNO, TNO_TIR, TnoFacts, tyre, tyre_from_facts
+from jaxtyre.models.rigid_ring.tir import fitted_facts, fitted_tir, tno_facts, tyre_from_tir
+from jaxtyre.io.tir import parse_tir, read_tir, rigid_ring_facts
+from jaxtyre.models.rigid_ring.params import PARAM_NAMES
+from jaxtyre.models.rigid_ring.tyres import TNO, TNO_TIR, TnoFacts, tyre, tyre_from_facts
 
 from helpers import cli
 
@@ -343,7 +343,7 @@ def test_simulate_from_the_tir_gives_the_builtin_trace(untidy_built):
 def test_flexible_ring_from_the_tir_is_the_builtin():
     import jax
 
-    from jaxtyre.models.flexring_tyres import flexring_tyre
+    from jaxtyre.models.flexring.tyres import flexring_tyre
 
     a = flexring_tyre("tno_205_60r15", 60, 3)
     for path in (TNO_TIR, UNTIDY):  # the mm file's facts equal the built-in's: its stored calibration
@@ -424,7 +424,7 @@ def test_cli_fit_writes_fitted_tir(tmp_path, untidy_built):
     assert rc == 0, err
     assert (fit_out / "fitted.tir").exists() and (fit_out / "fitted.toml").exists()
     s = json.loads((fit_out / "summary.json").read_text())["fitted_tir"]
-    fitted = jaxtyre.paramfile.load_params_file(fit_out / "fitted.toml")
+    fitted = jaxtyre.models.rigid_ring.paramfile.load_params_file(fit_out / "fitted.toml")
     back = tyre_from_tir(fit_out / "fitted.tir", 4000.0)
     # c_theta alone is DAMP_WINDUP: inside the derivation's image, so the round trip is exact
     err_back = max(rel(float(getattr(back, n)), fitted[n]) for n in ("k_z", "k_vr", "k_x", "k_theta", "k_cr",

@@ -1,4 +1,4 @@
-"""Tests of jaxtyre.tyres (built-in tyres) and jaxtyre.paramfile (TOML I/O)."""
+"""Tests of jaxtyre.models.rigid_ring.tyres (built-in tyres) and jaxtyre.models.rigid_ring.paramfile (TOML I/O)."""
 
 import math
 import os
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from jaxtyre import tyres
-from jaxtyre.paramfile import apply_overrides, load_params_file, write_params_file
-from jaxtyre.params import PARAM_NAMES, QUARTER_CAR_NAMES, QuarterCarParams, TyreParams, check_value
-from jaxtyre.tyres import FREY, TNO, VAN, TYRE_NAMES, quarter_car, tyre
+from jaxtyre.models.rigid_ring import tyres
+from jaxtyre.models.rigid_ring.paramfile import apply_overrides, load_params_file, write_params_file
+from jaxtyre.models.rigid_ring.params import PARAM_NAMES, QUARTER_CAR_NAMES, QuarterCarParams, TyreParams, check_value
+from jaxtyre.models.rigid_ring.tyres import FREY, TNO, VAN, TYRE_NAMES, quarter_car, tyre
 
 FREY_LOAD = 5778.0
 TNO_LOAD = 4000.0

@@ -71,7 +71,8 @@ def _reference(speed: float) -> dict:
 def _flexring_step() -> dict:
     import jax
 
-    from ..scenario import Scenario, build
+    from ..scenario import Scenario
+    from ..models import build
 
     scn = Scenario(model="flexring", tyre=TYRE, rig="fixed-axle", road="step", road_options=(("height", STEP_HEIGHT),),
                    speed_kmh=10.0, load=LOAD, duration=1.0, t_obstacle=0.75, sample_rate=2000.0)
@@ -89,7 +90,7 @@ def _jacobian_check(b) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from ..models.area_contact import SMOOTHING, area_contact, half_window, reference_depth
+    from ..models.rigid_ring.area_contact import SMOOTHING, area_contact, half_window, reference_depth
     from ..road import EffectiveRoad, Profile
 
     p, prof = b.params, b.profile
@@ -131,7 +132,8 @@ def compute() -> dict:
 
     from ..loss import nrmse
     from ..measurement import steady_offsets
-    from ..scenario import Scenario, build
+    from ..scenario import Scenario
+    from ..models import build
 
     base = Scenario(model="rrt10", tyre=TYRE, rig="fixed-axle", road="cleat", speed_kmh=10.0, load=LOAD,
                     duration=0.5, max_speed_kmh=40.0)

@@ -56,9 +56,11 @@ from .. import features as feat
 from ..identify import build_test
 from ..loss import nrmse
 from ..measurement import read_measured
-from ..models.rigid_ring import MODELS
-from ..params import COUPLING_NAMES
-from ..scenario import Scenario, build, check_step
+from ..models.rigid_ring.equations import MODELS
+from ..models.rigid_ring.params import COUPLING_NAMES
+from ..scenario import Scenario
+from ..models import build
+from ..models.rigid_ring.step import check_step
 
 TYRE = "frey_ps2"
 MODEL_NAMES = ("rrt10", "rrt8", "rrt7")
@@ -469,7 +471,7 @@ def summary_dict(c: dict) -> dict:
 def run(out_dir: str, **options) -> dict:
     """Fit, evaluate, then write the tables, fitted_MODEL.toml, paper_fit.png and summary.json."""
     from ..io.results import write_json, write_table
-    from ..paramfile import write_params_file
+    from ..models.rigid_ring.paramfile import write_params_file
     from ..plots import write_overlay_grid_png
 
     t0 = time.perf_counter()

@@ -43,8 +43,11 @@ from typing import Optional
 import numpy as np
 
 from ..features import impact_interval
-from ..models.rigid_ring_ratios import RATIO_NAMES
-from ..scenario import Scenario, build, check_step, trace_columns
+from ..models.rigid_ring.ratios import RATIO_NAMES
+from ..scenario import Scenario
+from ..models import build
+from ..models.rigid_ring.step import check_step
+from ..trace import trace_columns
 from . import paper_fit
 
 TYRE = "frey_ps2"
@@ -125,7 +128,7 @@ def _has_fits(folder: str, models) -> bool:
 
 def load_couplings(folder: str, model: str) -> dict:
     """The couplings `model` keeps, from `folder/fitted_MODEL.toml`."""
-    from ..paramfile import load_params_file
+    from ..models.rigid_ring.paramfile import load_params_file
 
     d = load_params_file(os.path.join(folder, f"fitted_{model}.toml"))
     names = paper_fit.free_names(model)
@@ -168,8 +171,8 @@ def simulate_rigid(s: Settings, obstacle: str, model: str, couplings: Optional[d
     if ratios:  # the fitted geometry: the tyre built from a parameter file with its [geometry]
         import tempfile
 
-        from ..models.rigid_ring_ratios import ratios_of
-        from ..tyres import tyre
+        from ..models.rigid_ring.ratios import ratios_of
+        from ..models.rigid_ring.tyres import tyre
 
         full = ratios_of(tyre(TYRE, paper_fit.BASE_LOAD_N), paper_fit.BASE_LOAD_N, TYRE)  # the fit's defaults
         full.update(ratios)
@@ -192,7 +195,7 @@ def _simulate_built(s: Settings, scn: Scenario, couplings: Optional[dict]) -> tu
 
 
 def simulate_reference(s: Settings, obstacle: str) -> tuple[dict, dict]:
-    from ..scenario import simulate
+    from ..simulate import simulate
 
     cols, summary, _ = simulate(scenario(s, obstacle, "flexring"))
     return cols, {"ok": summary["ok"], "dt_s": summary["solver"]["dt_s"], "segments": summary["segments"],

@@ -101,13 +101,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..models.rigid_ring import RRT10, G
-from ..params import QuarterCarParams
-from ..rigs import QuarterCar
+from ..models.rigid_ring.equations import RRT10, G
+from ..models.rigid_ring.params import QuarterCarParams
+from ..models.rigid_ring.rigs import QuarterCar
 from ..road import DEFAULT_DX, EffectiveRoad, Profile, envelope, groove_radius, rumble
-from ..scenario import QUIET_MARGIN, cheapest_step, fastest_rate, rkc_stages, spectrum
-from ..simulate import DEFAULT_DT, DEFAULT_SAMPLE_RATE, MAX_FORCE, Solver, make_simulator
-from ..tyres import FREY, REFERENCE_LOADS, TNO, VAN, series, tyre, vertical_modes
+from ..models.rigid_ring.roads import QUIET_MARGIN
+from ..models.rigid_ring.step import cheapest_step, fastest_rate, rkc_stages, spectrum
+from ..models.rigid_ring.simulate import DEFAULT_DT, Solver, make_simulator
+from ..trace import DEFAULT_SAMPLE_RATE, MAX_FORCE
+from ..models.rigid_ring.tyres import FREY, REFERENCE_LOADS, TNO, VAN, series, tyre, vertical_modes
 
 # --------------------------------------------------------------------------
 # Facts (scenarios.md "Shoulder rumble strips", seed 002 Tables 3 and 4)
@@ -817,7 +819,7 @@ FLEX_BLOCKS = 5
 
 def flex_van(n_seg: int = FLEX_SEGMENTS, n_blocks: int = FLEX_BLOCKS):
     """The van's flexible ring (`flexring_tyres.flexring_tyre`, as calibrated there)."""
-    from ..models.flexring_tyres import flexring_tyre
+    from ..models.flexring.tyres import flexring_tyre
 
     return flexring_tyre(TYRE, n_seg, n_blocks)
 
@@ -836,8 +838,8 @@ def flex_batch_simulator(n_seg: int, n_blocks: int, duration: float, sample_rate
     (a `ContactRoad` on the grid `x0 + i dx`, row m), start `q0, qd0` and rig (`flexring_sim.FlexRig`:
     speed, masses, suspension) are traced leaves.
     """
-    from ..flexring_sim import RigSpec, make_flex_simulator
-    from ..models.flexring import ContactRoad
+    from ..models.flexring.integrator import RigSpec, make_flex_simulator
+    from ..models.flexring.equations import ContactRoad
 
     template = flex_van(n_seg, n_blocks)  # only its shape (coordinates) is used
     sim = make_flex_simulator(template, RigSpec(True, 1.0, 1.0, 1.0, 0.0, 0.0), duration, sample_rate, dt)
@@ -855,9 +857,9 @@ def flex_batch_simulator(n_seg: int, n_blocks: int, duration: float, sample_rate
 def flex_step(pf, load: float, sample_rate: float) -> tuple[float, float]:
     """(dt, limit): the library's step rule (`flexring_sim.stable_step`, 0.8 of the linear stability limit
     at the static state on a flat road, dividing the output interval) and that limit (s)."""
-    from ..flexring_sim import stable_step
-    from ..models.flexring_static import longest_step, static_solve
-    from ..models.flexring_tyres import flat_road
+    from ..models.flexring.integrator import stable_step
+    from ..models.flexring.static import longest_step, static_solve
+    from ..models.flexring.tyres import flat_road
 
     road = flat_road()
     q0, _ = static_solve(pf, road, load)
@@ -869,10 +871,10 @@ def flex_start(pf, load: float, speed: float, x_start: float):
     """Steady-rolling start (`q0, qd0`) at rim position `x_start` on the flat lead-in: the static shape under
     `load` at the spin speed / r_belt (`flexring_static.static_solve` on a flat road at x = 0, moved to
     `x_start`), nodes moving along it (`flexring_sim.rolling_start`)."""
-    from ..flexring_sim import rolling_start
-    from ..models.flexring import RIM_X
-    from ..models.flexring_static import static_solve
-    from ..models.flexring_tyres import flat_road
+    from ..models.flexring.integrator import rolling_start
+    from ..models.flexring.equations import RIM_X
+    from ..models.flexring.static import static_solve
+    from ..models.flexring.tyres import flat_road
 
     spin = speed / float(pf.r_belt)
     q0, _ = static_solve(pf, flat_road(), load, x_r=0.0, spin=spin)
@@ -886,7 +888,7 @@ def flex_roads(depth: float, n_grooves: Sequence[int], period: float, pitch: flo
     footprint `pitch`) of the longest strip, one row per entry of `n_grooves` cut (flat, 0) beyond the middle
     of the land after its last groove, as `shorter_strip` does for the cams (the footprint, 4 mm, never
     reaches the land's middle, so each row is the block road of its own strip)."""
-    from ..flexring_scenario import contact_road
+    from ..models.flexring.scenario import contact_road
 
     prof = strip_profile(depth, max(n_grooves), period, dx)
     road = contact_road(prof, pitch)
@@ -908,7 +910,7 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
     contact length), so both models are evaluated over the same time. `dt` default: the smallest of the
     sets' `flex_step` x `dt_factor` (rounded to divide the output interval).
     """
-    from ..flexring_sim import FlexRig
+    from ..models.flexring.integrator import FlexRig
 
     p, _ = van_tyre()
     a_half = float(p.a_half)
@@ -1104,7 +1106,7 @@ def _assumptions_record(p, dt, rate, flex: dict | None) -> dict:
                            + "; nominal: TNO MF-Swift 205/60 R15 ratios (tyres.ellipse_cams), the only measured set"}
     rec["k_contact"] = {"rrt10_N_per_m": float(p.k_contact), "factor_range": list(var["k_contact_factor"][:2]),
                         "reason": var["k_contact_factor"][3]}
-    rec["tyre"] = {"name": TYRE, "model": "rrt10", "derivation": "jaxtyre.tyres._van", "static_wheel_load_N":
+    rec["tyre"] = {"name": TYRE, "model": "rrt10", "derivation": "jaxtyre.models.rigid_ring.tyres._van", "static_wheel_load_N":
                    REFERENCE_LOADS[TYRE], "static_vertical_stiffness_N_per_m": _vertical_total(p), "params": p.to_dict()}
     rec["belt_vertical_hz"] = {"value": belt_vertical_frequency(p), "range": list(var["belt_vertical_hz"][:2]),
                                "reason": var["belt_vertical_hz"][3]}
@@ -1116,13 +1118,13 @@ def _assumptions_record(p, dt, rate, flex: dict | None) -> dict:
                            "k_block_N_per_m": float(pf.k_block), "dt_s": flex["dt"],
                            "stability_limit_s": flex["dt_limit"],
                            "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(pf).items()},
-                           "derivation": "jaxtyre.models.flexring_tyres.flexring_tyre (as calibrated there)"}
+                           "derivation": "jaxtyre.models.flexring.tyres.flexring_tyre (as calibrated there)"}
     rec["road_elsewhere"] = "flat and smooth (no roughness between or around the grooves)"
     rec["suspension"] = "linear spring and damper (no bump stop, no rebound/compression asymmetry, no friction)"
     rec["integration"] = {"rrt10": {"solver": "RKC2, fixed step (scenario.cheapest_step)", "dt_s": dt,
                                     "fastest_mode_per_s": rate, "lambda_dt": rate * dt}}
     if flex is not None:
-        from ..flexring_sim import SCHEME_KINDS, SCHEMES
+        from ..models.flexring.integrator import SCHEME_KINDS, SCHEMES
 
         rec["integration"]["flexring"] = {"solver": SCHEME_KINDS[SCHEMES[0]] + " (flexring_sim)",
                                           "dt_s": flex["dt"], "stability_limit_s": flex["dt_limit"]}

@@ -1,4 +1,4 @@
-"""An FMI 2.0 co-simulation FMU of the rigid ring (`jaxtyre.cosim` behind pythonfmu).
+"""An FMI 2.0 co-simulation FMU of the rigid ring (`jaxtyre.models.rigid_ring.cosim` behind pythonfmu).
 
 ```
 python -m jaxtyre.fmu --out out/fmu          # or: make fmu  ->  out/fmu/JaxtyreTyre.fmu

@@ -1,7 +1,7 @@
 r"""The FMU's slave: jaxtyre's rigid ring behind FMI 2.0 co-simulation (pythonfmu).
 
 `make fmu` (or `python -m jaxtyre.fmu --out DIR`) packs this file into `JaxtyreTyre.fmu`.
-Each `doStep` is one call of `jaxtyre.cosim` (`HostTyre.step`): the tyre's state advances
+Each `doStep` is one call of `jaxtyre.models.rigid_ring.cosim` (`HostTyre.step`): the tyre's state advances
 over the communication step in Tsit5 substeps of at most `max_substep`.
 
 | variable | causality | unit | meaning |
@@ -17,7 +17,7 @@ over the communication step in Tsit5 substeps of at most `max_substep`.
 | `z` | input | m | wheel-centre height above its static position under `load` (+ up) |
 | `vx` | input | m/s | forward speed of the wheel centre; its value at initialisation sets the start |
 | `spin` | input | rad/s | the rim's spin (`free_spin` false), about +y: > 0 rolling forward |
-| `Fx`, `Fz`, `My` | output | N, N, N m | ISO 8855 at the wheel centre, on the rim (`jaxtyre.cosim.Outputs`) |
+| `Fx`, `Fz`, `My` | output | N, N, N m | ISO 8855 at the wheel centre, on the rim (`jaxtyre.models.rigid_ring.cosim.Outputs`) |
 | `slip_ratio`, `omega`, `Fz_road`, `deflection`, `z_static` | output | -, rad/s, N, m, m | slip ratio, the rim's spin, the road's normal force on the tread, TIRSUB's normal deflection, the static wheel-centre height above the road datum |
 
 **Input timing** (FMI 2.0: inputs set before `doStep(t, h)` hold at `t`): over the step the
@@ -86,15 +86,17 @@ class JaxtyreTyre(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output, description=what))
 
     def exit_initialization_mode(self):
-        from jaxtyre import cosim
-        from jaxtyre.scenario import Scenario, build_road, check_common, load_tyre
+        from ..models.rigid_ring import cosim
+        from ..scenario import Scenario, check_common
+        from ..models.rigid_ring.roads import build_road
+        from ..models.rigid_ring.load import load_tyre
 
         v = float(self.vx)
         scn = Scenario(model=self.model, tyre=self.tyre, rig="fixed-axle", road=self.road,
                        speed_kmh=v * 3.6, load=float(self.load), duration=float(self.duration),
                        params_file=self.params_file or None,
                        t_obstacle=None if self.t_obstacle < 0 else float(self.t_obstacle))
-        check_common(scn)
+        check_common(scn, ("contact",))
         p, _ = load_tyre(scn.tyre, scn.load, scn.params_file)
         _, road, x0, z_road = build_road(scn, p)
         limit = cosim.stable_substep(p, scn.load, self.model)

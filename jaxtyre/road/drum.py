@@ -103,12 +103,3 @@ def check_radius(radius, r_tyre: float, where: str = "drum_radius") -> float:
     return radius
 
 
-def drum_envelope(profile, p, radius):
-    """The rigid ring's effective road of `profile` on a drum of `radius` (m; None or inf: the flat
-    road, `road.envelope` exactly): the cams of `on_drum(p, radius)` with the drum's sag."""
-    from .envelope import envelope
-
-    if radius is None or math.isinf(radius):
-        return envelope(profile, p.a_e, p.b_e, p.c_e, p.l_s)
-    q = on_drum(p, float(radius))
-    return envelope(profile, q.a_e, q.b_e, q.c_e, float(q.l_s), drum_radius=float(radius))

@@ -2,8 +2,8 @@ r"""The rigid ring + tread mass model (RRT10, RRT8, RRT7) behind the model inter
 
 One class serves the three variants: a variant is data (its [`Couplings`][]: which
 rim-ring coupling is rigid, which parameter is absent). The physics is in
-`jaxtyre.models.rigid_ring` (state equations), the rigs in `jaxtyre.rigs`, the
-integration in `jaxtyre.simulate` (diffrax, fixed-step RKC2: `jaxtyre.rkc`).
+`jaxtyre.models.rigid_ring.equations` (state equations), the rigs in `jaxtyre.rigs`, the
+integration in `jaxtyre.models.rigid_ring.simulate` (diffrax, fixed-step RKC2: `jaxtyre.models.rigid_ring.rkc`).
 
 - **Road**: the effective road of the two-cam elliptical enveloping filter
   (`jaxtyre.road.envelope`), built once from the profile with the tyre's cams.
@@ -24,11 +24,13 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ..model import AbstractTyreModel, Built
-from ..params import CAM_NAMES, PARAM_NAMES
-from ..simulate import Solver, Trace, make_simulator
-from .rigid_ring import Couplings
-from .rigid_ring_geometry import check_bounds, effective_road, make_window
+from ...model import AbstractTyreModel, Built
+from .params import CAM_NAMES, PARAM_NAMES
+from .simulate import Solver, make_simulator
+from ...trace import Trace
+from .equations import Couplings
+from .area_contact import check_contact
+from .geometry import check_bounds, effective_road, make_window
 
 #: Parameters a fit may not move: the cams and the contact half length shape the effective
 #: road, which is built once per test (see `identify.BUILD_TIME_NAMES`); `mu` is fitted
@@ -59,7 +61,7 @@ class RigidRingModel(AbstractTyreModel):
         self.geometry = tuple(geometry)
 
     def default_params(self, scn):
-        from ..scenario import load_tyre
+        from .load import load_tyre
 
         p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
         if scn.rig == "quarter-car" and qc is None:
@@ -71,11 +73,11 @@ class RigidRingModel(AbstractTyreModel):
         return p, (qc if scn.rig == "quarter-car" else None)
 
     def road_for(self, scn, profile, params):
-        from .. import road as roads
+        from ... import road as roads
 
-        from ..road.drum import drum_envelope
+        from .roads import drum_envelope
 
-        if getattr(scn, "contact", "cams") == "area":  # the area contact (models/area_contact)
+        if getattr(scn, "contact", "cams") == "area":  # the area contact (models/rigid_ring/area_contact.py)
             from .area_contact import area_road
 
             return area_road(profile, params)
@@ -85,13 +87,13 @@ class RigidRingModel(AbstractTyreModel):
         return rig.initial(self.couplings.apply(params), b.extra)
 
     def stable_step(self, scn, params, rig, road) -> float:
-        from ..scenario import check_step
+        from .step import check_step
 
         return check_step(scn, params, self.couplings)
 
     def step_and_stages(self, scn, params) -> tuple[float, int]:
         """`(dt, stages)` of RKC2 for this test (`scenario.step_stages`)."""
-        from ..scenario import step_stages
+        from .step import step_stages
 
         return step_stages(scn, params, self.couplings)
 
@@ -115,21 +117,27 @@ class RigidRingModel(AbstractTyreModel):
         return dataclasses.replace(b, params=None, feature_road=None,
                                    road=None if b.solver.window is not None else b.road)
 
+    def options(self) -> tuple[str, ...]:
+        """The rigid ring reads `contact`: its effective road from the two cams or the area contact."""
+        return ("contact",)
+
     def with_geometry(self, bounds: dict, p) -> "RigidRingModel":
         """This model with the cams `bounds` {name: (lower, upper)} rebuilt inside the solve."""
         return RigidRingModel(self.couplings, check_bounds(bounds, p))
 
     def build(self, scn, geometry: dict | None = None, road_margin: float | None = None) -> Built:
         """Build the test; `geometry` {cam name: (lower, upper)} makes those cams fittable
-        (the effective road is then rebuilt in every solve, in a window: `rigid_ring_geometry`);
+        (the effective road is then rebuilt in every solve, in a window: `rigid_ring.geometry`);
         `road_margin` (m): a built-in road at least this long either side of its obstacle
         (`scenario.build_road`)."""
-        from ..rigs import make_rig
-        from ..scenario import QUIET_MARGIN, build_road, check_common, quiet_until, speed_range
+        from .rigs import make_rig
+        from .roads import QUIET_MARGIN, build_road, quiet_until, speed_range
+        from ...scenario import check_common
 
         if scn.model != self.name:
             scn = dataclasses.replace(scn, model=self.name)
-        check_common(scn)
+        check_common(scn, self.options())
+        check_contact(scn)
         p, qc = self.default_params(scn)
         dt, stages = self.step_and_stages(scn, p)
         profile, eff, x_start, z_start = build_road(scn, p, road_margin)
@@ -138,7 +146,7 @@ class RigidRingModel(AbstractTyreModel):
                 raise ValueError(f"contact = {scn.contact!r}: the cam geometry (a_e, b_e, c_e, l_s or their ratios) "
                                  f"has no role in the area contact and cannot be fitted with it")
             eff = self.road_for(scn, profile, p)
-        from .. import road as roads
+        from ... import road as roads
 
         builtin = scn.road in roads.BUILDERS
         t_obs = float(scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
@@ -188,7 +196,7 @@ class RigidRingModel(AbstractTyreModel):
         Otherwise (a road file of speed-dependent length, different steps) the builds are
         returned as `build` makes them, each with its own solver.
         """
-        from ..scenario import road_margin
+        from .roads import road_margin
 
         scns = list(scns)
         if len(scns) < 2:
@@ -207,12 +215,12 @@ class RigidRingModel(AbstractTyreModel):
             return bs
         window = b0.solver.window
         if window is not None:
-            from .rigid_ring_geometry import union_window
+            from .geometry import union_window
 
             window = union_window(b0.profile, [b.solver.window for b in bs])
         t_start = min(b.t_start for b in bs)
         if window is not None:  # quiet only until the widest cams reach the union's window
-            from ..scenario import QUIET_MARGIN
+            from .roads import QUIET_MARGIN
 
             x_w = float(b0.profile.x0) + window.i0 * float(b0.profile.dx)
             t_start = min([t_start] + [max(0.0, (x_w - float(b.rig.x_start)) / b.scenario.speed - QUIET_MARGIN)
@@ -220,7 +228,7 @@ class RigidRingModel(AbstractTyreModel):
         solver = self._solver(b0.scenario, b0.rig, b0.solver.spec, window, t_start)
         bs = [dataclasses.replace(b, t_start=t_start, solver=solver) for b in bs]
         if window is None:  # the solve reads each test's own effective road: only where it is not flat
-            from ..road.envelope import EffectiveRoad
+            from ...road.envelope import EffectiveRoad
 
             if all(type(b.road) is EffectiveRoad for b in bs):
                 lo, hi = _busy_range([b.road for b in bs])
@@ -234,7 +242,7 @@ class RigidRingModel(AbstractTyreModel):
                           "t_start_s": b.t_start},
                "contact": getattr(b.scenario, "contact", "cams")}
         if b.scenario.rig == "drum":  # the contact the tyre has on the drum (road.drum.on_drum)
-            from ..road.drum import on_drum
+            from ...road.drum import on_drum
 
             q = on_drum(b.params, float(b.scenario.drum_radius))
             out["drum"] = {"radius_m": float(b.scenario.drum_radius), "contact_length_m": 2.0 * float(q.a_half),
@@ -244,13 +252,13 @@ class RigidRingModel(AbstractTyreModel):
         return out
 
     def modes(self, b: Built) -> dict[str, list[dict]]:
-        from .rigid_ring_modes import modes
+        from .modes import modes
 
         return {"unloaded": modes(b.params, self.couplings, "unloaded"),
                 "loaded": modes(b.params, self.couplings, "loaded", float(b.scenario.load))}
 
     def param_names(self) -> tuple[str, ...]:
-        from .rigid_ring_ratios import RATIO_NAMES
+        from .ratios import RATIO_NAMES
 
         removed = set(self.couplings.removed)
         geometry = {n for n, _, _ in self.geometry}
@@ -258,7 +266,7 @@ class RigidRingModel(AbstractTyreModel):
         return tuple(n for n in PARAM_NAMES if (n not in NOT_FITTABLE or n in geometry) and n not in removed) + ratios
 
     def default_free(self) -> tuple[str, ...]:
-        from ..params import COUPLING_NAMES
+        from .params import COUPLING_NAMES
 
         removed = set(self.couplings.removed)
         return tuple(n for n in COUPLING_NAMES if n not in removed)

@@ -3,7 +3,7 @@ r"""The belt's extension, treated implicitly: its forces, its linear solve, its 
 The flexible ring's fastest mode is the belt stretching node against node,
 $\omega \approx 2\sqrt{k_\mathrm{ext}/m}$ (25 769 rad/s for frey_ps2 at 100 segments, spread
 over the whole belt; `docs/flexring_batch.md`), far above anything a road excites, and it alone
-sets the explicit step. The integrator (`flexring_sim`, scheme `"imex"`) therefore integrates
+sets the explicit step. The integrator (`models.flexring.integrator`, scheme `"imex"`) therefore integrates
 the extension's excess over the prestress,
 
 $$F_i = k_\mathrm{ext}(l_i - l_0)\,t_i + c_\mathrm{ext}\,\dot l_i\,t_i \quad\text{on node } i,
@@ -42,7 +42,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from .flexring_params import FlexRingParams
+from .params import FlexRingParams
 
 EXTENSION_ITERATIONS = 1  # corrections of the circulant solve by the belt's actual bending angles
 
@@ -94,7 +94,7 @@ def extension_solve(p: FlexRingParams, t, r, G, iterations: int = EXTENSION_ITER
 
 def extension_matrices(p: FlexRingParams, q) -> tuple[np.ndarray, np.ndarray]:
     r"""The extension's excess as stiffness and damping matrices of the nodes (2N x 2N, interleaved
-    x, z, as `flexring_static`'s): per segment $k_\mathrm{ext}[t t^\top + (1 - l_0/l)(I - t t^\top)]$
+    x, z, as `flexring.static`'s): per segment $k_\mathrm{ext}[t t^\top + (1 - l_0/l)(I - t t^\top)]$
     and $c_\mathrm{ext}\,t t^\top$ between its two nodes. `q`: interleaved coordinates."""
     N = p.n_seg
     X = np.asarray(q[: 2 * N], dtype=float).reshape(N, 2)

@@ -29,18 +29,8 @@ import sys
 import tempfile
 import tomllib
 
-from .params import (
-    PARAM_NAMES,
-    QUARTER_CAR_NAMES,
-    QuarterCarParams,
-    TyreParams,
-    _short,
-    check_value,
-)
+from .params import PARAM_NAMES, QUARTER_CAR_NAMES, RATIO_NAMES, QuarterCarParams, TyreParams, _short, check_ratio, check_value
 
-#: The dimensionless geometry (`models.rigid_ring_ratios.RATIO_NAMES`; typed here so that this
-#: module imports no model).
-RATIO_NAMES = ("ellips_length", "ellips_height", "ellips_order", "ellips_shift", "q_ra1", "q_ra2")
 _KNOWN = PARAM_NAMES + QUARTER_CAR_NAMES
 _TABLES = {"tyre": PARAM_NAMES, "quarter_car": QUARTER_CAR_NAMES, "geometry": RATIO_NAMES}
 
@@ -58,8 +48,6 @@ def _checked(name: str, value) -> float:
     if isinstance(value, (bool, str, bytes)):
         raise ValueError(f"{name} = {_short(value)} is not a number")
     if name in RATIO_NAMES:
-        from .models.rigid_ring_ratios import check_ratio
-
         return check_ratio(name, value)
     try:
         return check_value(name, value)
@@ -147,7 +135,7 @@ def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None
     then renamed over `path` (`os.replace`): a reader never sees half a file.
     """
     lines = [f"# {line}".rstrip() for line in header_comment.splitlines()]
-    lines.append("# jaxtyre parameter file: SI units, names as in jaxtyre.params")
+    lines.append("# jaxtyre parameter file: SI units, names as in jaxtyre.models.rigid_ring.params")
     # repr is the shortest text that reads back as the same double, and valid
     # TOML for every finite float ("1e-05", "261347.0", "1e+16").
     target = os.fspath(path)

@@ -55,13 +55,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .models.flexring import (
-    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, from_soa, gravity_mask, masses, n_coords,
-    WindowTips, nodes, potential, strains, to_soa, tyre_forces_window, window_tips,
+from .equations import (
+    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, from_soa, gravity_mask, masses, n_coords, WindowTips, nodes, potential,
+    strains, to_soa, tyre_forces_window, window_tips
 )
-from .models.flexring_extension import extension_forces, extension_solve, green
-from .models.flexring_params import FlexRingParams
-from .simulate import MAX_FORCE, Trace, sample_times
+from .extension import extension_forces, extension_solve, green
+from .params import FlexRingParams
+from ...trace import MAX_FORCE, Trace, sample_times
 
 STEP_SAFETY = 0.8  # of the longest stable step at the static state (the contact stiffens at the obstacle)
 SCHEMES = ("imex", "verlet")  # the module docstring's; the first is the default

@@ -79,8 +79,8 @@ from typing import NamedTuple
 import equinox as eqx
 import jax.numpy as jnp
 
-from ..constants import G  # m/s^2 (re-exported: other modules import it from here)
-from ..params import TyreParams
+from ...constants import G  # m/s^2 (re-exported: other modules import it from here)
+from .params import TyreParams
 
 TAU_SLIDE = 1.0e-4  # s, relaxation time of the sliding bristle (regularised Coulomb)
 TANGENTIAL_RATIO = 1.0 / 3.0  # bristle stiffness / normal contact stiffness (FTire's rule)

@@ -68,8 +68,8 @@ import math
 import equinox as eqx
 import numpy as np
 
-from ..params import TyreParams
-from ..tyres import TreadFacts, tread_block_stiffness
+from ..rigid_ring.params import TyreParams
+from ..rigid_ring.tyres import TreadFacts, tread_block_stiffness
 
 EA_OVER_T0 = 50.0  # membrane stiffness over inflation tension
 TAU_BELT = 1e-5  # s, extension and bending damping time constant

@@ -6,7 +6,7 @@ derived quantity is computed from those facts by the small functions that
 follow (no hand-typed derived number).
 
 ```python
-from jaxtyre.tyres import tyre, quarter_car, TYRE_NAMES
+from jaxtyre.models.rigid_ring.tyres import tyre, quarter_car, TYRE_NAMES
 p = tyre("frey_ps2", 5778.0)          # TyreParams at a 5778 N static wheel load
 qc = quarter_car("frey_ps2", 5778.0)  # QuarterCarParams (None where not published)
 ```
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .io.tir import read_tir, rigid_ring_facts
+from ...io.tir import read_tir, rigid_ring_facts
 from .params import QuarterCarParams, TyreParams, check_value
 
 # --------------------------------------------------------------------------
@@ -42,7 +42,7 @@ from .params import QuarterCarParams, TyreParams, check_value
 # --------------------------------------------------------------------------
 
 #: m/s^2; the project's stated value for m_body = load / g (tyres brief); see `jaxtyre.constants`.
-from .constants import G  # noqa: E402
+from ...constants import G  # noqa: E402
 #: Pa per psi: 1 lbf / in^2 = 0.45359237 kg * 9.80665 m/s^2 / (0.0254 m)^2 (exact definitions).
 PSI = 0.45359237 * 9.80665 / 0.0254**2
 #: Pa per bar.
@@ -167,9 +167,28 @@ class VanFacts:
 FREY = FreyFacts()
 LEXUS_IS350_FRONT = LexusQuarterCarFacts()
 #: The shipped property file of the built-in tno_205_60r15 (package data: the one copy of its facts).
-TNO_TIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "tyres", "tno_205_60r15.tir")
-TNO = TnoFacts(**rigid_ring_facts(read_tir(TNO_TIR)))
+TNO_TIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "data", "tyres", "tno_205_60r15.tir")
+TNO_TIR = os.path.normpath(TNO_TIR)
 VAN = VanFacts()
+
+
+@functools.cache
+def _lazy(name: str):
+    """`TNO` (the shipped file's facts), `TREADS` and `REFERENCE_LOADS`, made on first use: importing
+    the module reads no file."""
+    if name == "TNO":
+        return TnoFacts(**rigid_ring_facts(read_tir(TNO_TIR)))
+    if name == "TREADS":
+        return _treads()
+    if name == "REFERENCE_LOADS":
+        return _reference_loads()
+    raise AttributeError(name)
+
+
+def __getattr__(name: str):
+    if name in ("TNO", "TREADS", "REFERENCE_LOADS"):
+        return _lazy(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 @dataclass(frozen=True)
 class TreadFacts:
@@ -205,11 +224,13 @@ TREAD_OVER_SECTION_WIDTH = FREY.rolling_tread_width / FREY.section_width
 #: Shore A 65 (tread compounds 60-70); 8 mm tread depth for the car tyres too (new car tyres
 #: 7-9 mm); 2 mm undertread (d_tread,0: the rubber left over the belt when the grooves are worn
 #: through, 1.5-3 mm).
-TREADS = {
-    "frey_ps2": TreadFacts(70.0, 65.0, 8.0 * MM, 2.0 * MM, FREY.rolling_tread_width),
-    "tno_205_60r15": TreadFacts(70.0, 65.0, 8.0 * MM, 2.0 * MM, TNO.WIDTH * TREAD_OVER_SECTION_WIDTH),
-    "van_225_70r15c": TreadFacts(70.0, 65.0, VAN.tread_depth, 2.0 * MM, VAN.section_width * TREAD_OVER_SECTION_WIDTH),
-}
+#: (`TREADS`, made on first use.)
+def _treads() -> dict:
+    return {
+        "frey_ps2": TreadFacts(70.0, 65.0, 8.0 * MM, 2.0 * MM, FREY.rolling_tread_width),
+        "tno_205_60r15": TreadFacts(70.0, 65.0, 8.0 * MM, 2.0 * MM, _lazy("TNO").WIDTH * TREAD_OVER_SECTION_WIDTH),
+        "van_225_70r15c": TreadFacts(70.0, 65.0, VAN.tread_depth, 2.0 * MM, VAN.section_width * TREAD_OVER_SECTION_WIDTH),
+    }
 
 #: Project choices (no source gives them), named so they are typed once.
 ZETA_CONTACT = 0.5  # damping ratio of the tread mass on the contact stiffness
@@ -284,7 +305,7 @@ def rolling_radius_radial(r0: float, rho: float) -> float:
     return r0 - rho / 3.0
 
 
-def ellipse_cams(r0: float, a: float, T: TnoFacts = TNO) -> dict[str, float]:
+def ellipse_cams(r0: float, a: float, T: TnoFacts | None = None) -> dict[str, float]:
     """Tandem elliptical cams from the TNO .tir's dimensionless ELLIPS ratios.
 
     a_e = ELLIPS_LENGTH R0, b_e = ELLIPS_HEIGHT R0, c_e = ELLIPS_ORDER and
@@ -298,6 +319,7 @@ def ellipse_cams(r0: float, a: float, T: TnoFacts = TNO) -> dict[str, float]:
     behind). The TNO ratios are the only published set, so frey and van use
     them too, with their own R0 and a. `T`: the facts of another property file.
     """
+    T = _lazy("TNO") if T is None else T
     return {
         "a_e": T.ELLIPS_LENGTH * r0,
         "b_e": T.ELLIPS_HEIGHT * r0,
@@ -543,17 +565,18 @@ def _frey(load: float) -> dict[str, float]:
         r_eff=r_eff, r_free=r_free, a_half=a, mu=MU_DRY,
     )
     d.update(ellipse_cams(r_free, a))
-    d.update(contact_penalty(TREADS["frey_ps2"], a, d["m_tread"]))
+    d.update(contact_penalty(_lazy("TREADS")["frey_ps2"], a, d["m_tread"]))
     return d
 
 
 def _tno_tread(T: TnoFacts) -> TreadFacts:
     """The tread of a property file's tyre: tno_205_60r15's choices (`TREADS`), its own WIDTH."""
-    return dataclasses.replace(TREADS["tno_205_60r15"], width=T.WIDTH * TREAD_OVER_SECTION_WIDTH)
+    return dataclasses.replace(_lazy("TREADS")["tno_205_60r15"], width=T.WIDTH * TREAD_OVER_SECTION_WIDTH)
 
 
-def _tno_belt(load: float, T: TnoFacts = TNO) -> dict[str, float]:
+def _tno_belt(load: float, T: TnoFacts | None = None) -> dict[str, float]:
     """Load-dependent part of tno_205_60r15 (or the tyre of facts `T`): deflection, contact, belt split, radii."""
+    T = _lazy("TNO") if T is None else T
     r0 = T.UNLOADED_RADIUS
     rho = load / T.VERTICAL_STIFFNESS
     a = mfswift_contact_half_length(rho, r0, T.Q_RA1, T.Q_RA2)
@@ -570,7 +593,7 @@ def _tno_belt(load: float, T: TnoFacts = TNO) -> dict[str, float]:
 
 
 @functools.lru_cache(maxsize=64)
-def _tno_stiffnesses(T: TnoFacts = TNO) -> dict[str, float]:
+def _tno_stiffnesses(T: TnoFacts | None = None) -> dict[str, float]:
     """Sidewall and residual stiffnesses of tno_205_60r15, solved once at FNOMIN.
 
     **Choice**: stiffness is a property of the tyre, not of the load, so the
@@ -587,13 +610,14 @@ def _tno_stiffnesses(T: TnoFacts = TNO) -> dict[str, float]:
     are the series totals at FNOMIN (the tread's share is small: 3.2 % of the
     vertical compliance).
     """
+    T = _lazy("TNO") if T is None else T
     b = _tno_belt(T.FNOMIN, T)
     k_c = contact_penalty(_tno_tread(T), b["a_half"], b["m_tread"])["k_contact"]
     k_z, k_vr = solve_vertical_split(T.VERTICAL_STIFFNESS, T.FREQ_LONG, b["m_ring"], b["m_tread"], k_c)
     # the moment arm is the ring's loaded radius r_free - e (models.rigid_ring), e = (F_z + m_ring g) / k_vr:
     # the free belt modes as `modes` "unloaded" computes them (its reference state carries
     # UNLOADED_REFERENCE_LOAD), the longitudinal stiffness on the road at FNOMIN
-    from .models.rigid_ring_modes import UNLOADED_REFERENCE_LOAD
+    from .modes import UNLOADED_REFERENCE_LOAD
 
     r0 = T.UNLOADED_RADIUS
     k_x, k_theta, k_cr = solve_inplane_split(
@@ -605,7 +629,7 @@ def _tno_stiffnesses(T: TnoFacts = TNO) -> dict[str, float]:
     return {"k_x": k_x, "k_z": k_z, "k_theta": k_theta, "k_vr": k_vr, "k_cr": k_cr}
 
 
-def _tno(load: float, T: TnoFacts = TNO) -> dict[str, float]:
+def _tno(load: float, T: TnoFacts | None = None) -> dict[str, float]:
     """tno_205_60r15 from the MF-Swift 6.2 .tir (tyres.md section 2); any property file's facts `T`.
 
     - deflection rho = load / VERTICAL_STIFFNESS (linear; the file's Q_FZ2 and
@@ -636,6 +660,7 @@ def _tno(load: float, T: TnoFacts = TNO) -> dict[str, float]:
       built from DAMP_LONG and DAMP_RESIDUAL.
     - mu = PDX1 (peak longitudinal friction at FNOMIN).
     """
+    T = _lazy("TNO") if T is None else T
     d = _tno_belt(load, T)
     k = _tno_stiffnesses(T)
     d.update(k)
@@ -670,7 +695,7 @@ def _van_belt(load: float) -> dict[str, float]:
     r_free = V.radius
     r_eff = radius_from_circumference(V.rolling_circumference)
     r_free_frey = F.overall_diameter / 2.0
-    a = contact_half_length_from_pressure(load, V.pressure, TREADS["van_225_70r15c"].width)
+    a = contact_half_length_from_pressure(load, V.pressure, _lazy("TREADS")["van_225_70r15c"].width)
     f = contact_fraction(a, r_eff)
 
     m_scale = V.tyre_mass / F.tyre_mass
@@ -708,8 +733,8 @@ def belt_translation_frequency(k_x: float, m_belt: float) -> float:
 def _van_stiffnesses() -> dict[str, float]:
     """Stiffnesses of van_225_70r15c, solved once at its reference load (see `_van`)."""
     F, V = FREY, VAN
-    b = _van_belt(REFERENCE_LOADS["van_225_70r15c"])
-    k_c = contact_penalty(TREADS["van_225_70r15c"], b["a_half"], b["m_tread"])["k_contact"]
+    b = _van_belt(_lazy("REFERENCE_LOADS")["van_225_70r15c"])
+    k_c = contact_penalty(_lazy("TREADS")["van_225_70r15c"], b["a_half"], b["m_tread"])["k_contact"]
     s = series_residual(V.k_total, k_c) / series(F.k_z, F.k_vr)  # structure: van over Frey
     k_x = s * F.k_x
     f_belt = belt_translation_frequency(k_x, b["m_ring"] + b["m_tread"])
@@ -780,7 +805,7 @@ def _van(load: float) -> dict[str, float]:
     d.update(k)
     d.update(mu=MU_DRY)
     d.update(ellipse_cams(d["r_free"], d["a_half"]))
-    d.update(contact_penalty(TREADS["van_225_70r15c"], d["a_half"], d["m_tread"]))
+    d.update(contact_penalty(_lazy("TREADS")["van_225_70r15c"], d["a_half"], d["m_tread"]))
     return d
 
 
@@ -790,11 +815,13 @@ _BUILDERS = {"frey_ps2": _frey, "tno_205_60r15": _tno, "van_225_70r15c": _van}
 TYRE_NAMES = tuple(_BUILDERS)
 
 #: A reference static wheel load (N) per tyre, from its source.
-REFERENCE_LOADS = {
-    "frey_ps2": FREY.spindle_mass_max * G,  # 589 kg spindle mass (maximum solicitation)
-    "tno_205_60r15": TNO.FNOMIN,
-    "van_225_70r15c": VAN.front_axle_load * G / 2.0,  # front axle load over two wheels
-}
+#: (`REFERENCE_LOADS`, made on first use.)
+def _reference_loads() -> dict:
+    return {
+        "frey_ps2": FREY.spindle_mass_max * G,  # 589 kg spindle mass (maximum solicitation)
+        "tno_205_60r15": _lazy("TNO").FNOMIN,
+        "van_225_70r15c": VAN.front_axle_load * G / 2.0,  # front axle load over two wheels
+    }
 
 
 def _check_name(name: str) -> None:
@@ -812,7 +839,7 @@ def _check_load(load) -> float:
     return v
 
 
-def slip_stiffness(load: float, reference_load: float, T: TnoFacts = TNO) -> float:
+def slip_stiffness(load: float, reference_load: float, T: TnoFacts | None = None) -> float:
     r"""Longitudinal slip stiffness $C_{F\kappa}$ (N per unit slip ratio) at `load` (N).
 
     Magic Formula 6.2 (pure longitudinal slip, nominal pressure, scaling factors 1):
@@ -824,6 +851,7 @@ def slip_stiffness(load: float, reference_load: float, T: TnoFacts = TNO) -> flo
     \approx 21.7$ at the reference load; passenger-car tyres measure 15-25). A property file's
     tyre (`tyre_from_facts`): its own PKX with its FNOMIN.
     """
+    T = _lazy("TNO") if T is None else T
     dfz = (load - reference_load) / reference_load
     return load * (T.PKX1 + T.PKX2 * dfz) * math.exp(T.PKX3 * dfz)
 
@@ -839,7 +867,7 @@ def tyre(name: str, load: float) -> TyreParams:
     load = _check_load(load)
     try:
         d = _BUILDERS[name](load)
-        d["c_fk"] = slip_stiffness(load, REFERENCE_LOADS[name])
+        d["c_fk"] = slip_stiffness(load, _lazy("REFERENCE_LOADS")[name])
         d = {n: check_value(n, v) for n, v in d.items()}
     except ValueError as e:
         raise ValueError(f"tyre {name!r} at load = {load:g} N: {e}") from None

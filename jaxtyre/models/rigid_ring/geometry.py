@@ -29,13 +29,12 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..road import EffectiveRoad, Profile, envelope
-from ..road.envelope import CamRuns, envelope_runs
+from ...road import EffectiveRoad, Profile, envelope
+from .params import MAX_CAM_LENGTH
+from ...road.envelope import CamRuns, envelope_runs
 
 #: The cam parameters that may be traced (fitted, differentiated) with a geometry window.
 GEOMETRY_NAMES = ("a_e", "b_e", "c_e", "l_s")
-#: Largest cam half length, in unloaded radii (ELLIPS_LENGTH).
-MAX_CAM_LENGTH = 3.0
 
 
 class GeometryWindow(eqx.Module):
@@ -73,13 +72,13 @@ def check_bounds(bounds: dict, p) -> tuple:
     """`bounds` {name: (lower, upper)} for the cam parameters, checked against physics.
 
     Rules: names among `GEOMETRY_NAMES` (absolute cams) or the dimensionless ratios of
-    `rigid_ring_ratios` (`RATIO_NAMES`, checked there); 0 < lower <= value <= upper, finite;
+    `rigid_ring.ratios` (`RATIO_NAMES`, checked there); 0 < lower <= value <= upper, finite;
     the order `c_e` > 1 (a superellipse with $c_e \\le 1$ has corners, not a rounded cam); a cam
     half length of at most `MAX_CAM_LENGTH` unloaded radii (MF-Swift's ELLIPS_LENGTH, 1.46 for
     the TNO tyre: the cam is a filter shape, longer than the tyre, but not without bound); the
     spacing no more than the tyre's diameter.
     """
-    from .rigid_ring_ratios import RATIO_NAMES, check_ratio_bounds
+    from .params import RATIO_NAMES, check_ratio_bounds
 
     out = []
     r = float(p.r_free)
@@ -131,7 +130,7 @@ def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
     with the profile's whole height range as the rise), widened by half the largest spacing.
     With ratio bounds the cam spacing follows the member's deflection, so the window allows
     the largest spacing there is (the tyre's radius, `rigid_ring_ratios.apply_ratios`' cap)."""
-    from .rigid_ring_ratios import L_S_MAX_OVER_R0, RATIO_NAMES
+    from .params import L_S_MAX_OVER_R0, RATIO_NAMES
 
     lo = {n: v for n, v, _ in bounds}
     b = {n: hi for n, _, hi in bounds}

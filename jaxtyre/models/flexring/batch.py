@@ -50,7 +50,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..simulate import Trace
+from ...trace import Trace
 
 
 def stack_members(trees: Sequence[Any]):
@@ -90,7 +90,7 @@ def split_run(sim, ts, road, axes, n: int):
     replicated)."""
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-    from .flexring_model import make_run
+    from .model import make_run
 
     p_ax, r_ax = axes
     one = make_run(sim, ts)
@@ -174,9 +174,9 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
     every member. `dt` (s): the common step (default: the shortest member's stable step).
     See the module docstring.
     """
-    from ..flexring_sim import make_flex_simulator, stable_step
-    from .flexring_model import FlexStart, settled_start
-    from .flexring_static import longest_step, static_solve, stiffness_from
+    from .integrator import make_flex_simulator, stable_step
+    from .model import FlexStart, settled_start
+    from .static import longest_step, static_solve, stiffness_from
 
     if b.model.name != "flexring":
         raise ValueError(f"build_batch: model = {b.model.name!r}; the batch is the flexible ring's (model flexring)")

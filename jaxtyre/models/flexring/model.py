@@ -1,8 +1,8 @@
 r"""The flexible ring behind the model interface.
 
-The physics is in `jaxtyre.models.flexring` (forces), `flexring_static` (static shape,
-stable step), `flexring_params` / `flexring_tyres` (parameters from the tyre data) and
-`jaxtyre.flexring_sim` (velocity Verlet with the belt's extension by the trapezoidal rule and
+The physics is in `jaxtyre.models.flexring.equations` (forces), `flexring.static` (static shape,
+stable step), `flexring.params` / `flexring.tyres` (parameters from the tyre data) and
+`jaxtyre.models.flexring.integrator` (velocity Verlet with the belt's extension by the trapezoidal rule and
 the implicit friction update).
 
 - **Road**: the actual profile, box-averaged over one tread block's footprint (no cams):
@@ -33,9 +33,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model import AbstractTyreModel, Built
-from .flexring import RIM_X
-from ..simulate import Trace
+from ...model import AbstractTyreModel, Built
+from .equations import RIM_X
+from ...trace import Trace
 
 NEWTON_ITERS = 12  # at most this many traced Newton iterations of the start (from the build's shape)
 NEWTON_TIGHT = 1e-10  # of the load: they stop once the residual is below it
@@ -71,8 +71,8 @@ class FlexStart(eqx.Module):
 def _guess(p, rig, guess):
     """The start's unknowns y = (X flat, z_r) from `guess` (a solved state), translated to the rig's
     start position; its rim angle (0 from a build; `static_solve(theta=)` turns the belt)."""
-    from .flexring import RIM_THETA
-    from .flexring_static import unknowns
+    from .equations import RIM_THETA
+    from .static import unknowns
 
     n = 2 * p.n_seg
     y = unknowns(p, guess)
@@ -85,7 +85,7 @@ _guess_jit = jax.jit(_guess)
 
 def _traced_start(p, road, rig, guess):
     """Steady-rolling start for traced parameters and rig (see the module docstring)."""
-    from .flexring_static import _pack, newton_loop, static_residual
+    from .static import _pack, newton_loop, static_residual
 
     n = 2 * p.n_seg
     spin = rig.speed / p.r_belt
@@ -109,7 +109,7 @@ def _traced_start(p, road, rig, guess):
 
 def steady_start(p, road, rig, guess):
     """`(q0, qd0, converged)`: the steady-rolling shape and velocities for traced `p` and `rig`."""
-    from ..flexring_sim import rolling_start
+    from .integrator import rolling_start
 
     q0, converged = _traced_start(p, road, rig, guess)
     return q0, rolling_start(p, q0, rig.speed, rig.speed / p.r_belt), converged
@@ -122,8 +122,8 @@ def settled_start(p, road, rig, guess):
     own) and the final Newton step in NumPy; equal to `steady_start` to rounding. Also returns the
     static equations' residual and Jacobian at the last iterate (`flexring_static.stiffness_from`).
     """
-    from ..flexring_sim import rolling_start_jit
-    from .flexring_static import newton_jit, state_of
+    from .integrator import rolling_start_jit
+    from .static import newton_jit, state_of
 
     f = jnp.float64
     spin = float(rig.speed) / p.r_belt
@@ -142,7 +142,7 @@ def make_run(sim, ts):
     """`run(params, rig, road, q0, qd0) -> (Trace, q at each sample)`: `sim` (`make_flex_simulator`'s
     run) from the start `(q0, qd0)` on the output samples `ts` (s); the second stage of `make_solve`
     (and of `flexring_batch.split_run`)."""
-    from ..flexring_sim import to_trace
+    from .integrator import to_trace
 
     def run(params, rig_, road, q0, qd0):
         outs, qs = sim(params, road, q0, qd0, rig_)
@@ -171,10 +171,10 @@ class FlexRingModel(AbstractTyreModel):
     name: str = eqx.field(static=True, default="flexring")
 
     def default_params(self, scn):
-        from ..io.tir import is_tir
-        from ..scenario import load_tyre
-        from ..tyres import TYRE_NAMES
-        from .flexring_tyres import flexring_tyre
+        from ...io.tir import is_tir
+        from ..rigid_ring.load import load_tyre
+        from ..rigid_ring.tyres import TYRE_NAMES
+        from .tyres import flexring_tyre
 
         if scn.tyre not in TYRE_NAMES and not is_tir(scn.tyre):
             raise ValueError(f"model = 'flexring' needs a built-in tyre ({', '.join(TYRE_NAMES)}) or an MF-Swift "
@@ -185,7 +185,7 @@ class FlexRingModel(AbstractTyreModel):
         return flexring_tyre(scn.tyre, scn.segments, scn.blocks), qc
 
     def road_for(self, scn, profile, params):
-        from ..flexring_scenario import contact_road
+        from .scenario import contact_road
 
         pitch = 2 * math.pi * params.r_belt / (params.n_seg * params.n_blocks)
         return contact_road(profile, pitch)
@@ -197,8 +197,8 @@ class FlexRingModel(AbstractTyreModel):
     def stable_step(self, scn, params, rig, road) -> float:
         """`STEP_SAFETY` of the scheme's stability limit at the static state on `rig`, dividing the
         output interval (`build` takes it from its own static solve; this repeats that solve)."""
-        from ..flexring_sim import stable_step
-        from .flexring_static import static_and_step
+        from .integrator import stable_step
+        from .static import static_and_step
 
         _, _, limit, _ = static_and_step(params, road, float(rig.load), float(rig.x_start),
                                          float(rig.speed) / params.r_belt, float(rig.z_road0))
@@ -213,7 +213,7 @@ class FlexRingModel(AbstractTyreModel):
         return b.solver.solve(params, rig, b.road, b.extra)[0]
 
     def summary(self, b: Built) -> dict:
-        from ..flexring_sim import SCHEME_KINDS
+        from .integrator import SCHEME_KINDS
 
         p, sv = b.params, b.solver
         return {"segments": p.n_seg, "blocks_per_segment": p.n_blocks,
@@ -225,7 +225,7 @@ class FlexRingModel(AbstractTyreModel):
                 "params": {k: (float(v) if not isinstance(v, int) else v) for k, v in vars(p).items()}}
 
     def figures(self, b: Built, tr: Trace) -> dict:
-        from ..plots import belt_figure
+        from ...plots import belt_figure
 
         _, qs = b.solver.solve(b.params, b.rig, b.road, b.extra)
         i = int(np.argmax(np.asarray(tr.Fz)))
@@ -236,10 +236,10 @@ class FlexRingModel(AbstractTyreModel):
                                         float(np.asarray(tr.t)[i]), title)}
 
     def build(self, scn) -> Built:
-        from .. import road as roads
-        from ..flexring_scenario import build_flex
-        from ..flexring_sim import SCHEME_KINDS, FlexRig
-        from ..scenario import speed_range
+        from ... import road as roads
+        from .scenario import build_flex
+        from .integrator import SCHEME_KINDS, FlexRig
+        from ..rigid_ring.roads import speed_range
 
         if scn.model != self.name:
             scn = dataclasses.replace(scn, model=self.name)
@@ -268,7 +268,7 @@ class FlexRingModel(AbstractTyreModel):
                      float(sim.dt), 0.0, solver, info)
 
     def modes(self, b: Built) -> dict[str, list[dict]]:
-        from .flexring_static import _damping, _stiffness, far_road
+        from .static import _damping, _stiffness, far_road
 
         out = {}
         p = b.params
@@ -276,8 +276,8 @@ class FlexRingModel(AbstractTyreModel):
             if cond == "loaded":
                 road, q = b.road, b.extra.q0
             else:
-                from .flexring import circle
-                from .flexring_static import _pack
+                from .equations import circle
+                from .static import _pack
 
                 road, q = far_road(), _pack(p, circle(p, jnp.zeros(2)), 0.0, 0.0)
             out[cond] = belt_modes(p, np.asarray(_stiffness(p, road, q)), np.asarray(_damping(p, road, q)))
@@ -291,7 +291,7 @@ class FlexRingModel(AbstractTyreModel):
 
 
 def _sample_times(scn):
-    from ..simulate import sample_times
+    from ...trace import sample_times
 
     return sample_times(scn.duration, scn.sample_rate)
 

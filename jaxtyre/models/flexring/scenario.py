@@ -16,16 +16,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .constants import G
-from .flexring_sim import SCHEME_KINDS, RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
-from .models.flexring import ContactRoad, DrumContactRoad
-from .models.flexring_static import contact_length, static_and_step
-from .models.flexring_tyres import flexring_tyre
-from .scenario import (MAX_STEPS, Scenario, _positive, build_road, check_common, check_samples, load_tyre,
-                       trace_columns, trace_features)
-from .simulate import sample_times
-from .io.tir import is_tir
-from .tyres import TYRE_NAMES
+from ...constants import G
+from .integrator import SCHEME_KINDS, RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
+from .equations import ContactRoad, DrumContactRoad
+from .static import contact_length, static_and_step
+from .tyres import flexring_tyre
+from ...scenario import MAX_STEPS, Scenario, _positive, check_common, check_samples
+from ..rigid_ring.roads import build_road
+from ..rigid_ring.load import load_tyre
+from ...trace import trace_columns, trace_features
+from ...trace import sample_times
+from ...io.tir import is_tir
+from ..rigid_ring.tyres import TYRE_NAMES
 
 
 def contact_road(profile, footprint: float, drum_radius: float | None = None) -> ContactRoad:
@@ -45,7 +47,7 @@ def contact_road(profile, footprint: float, drum_radius: float | None = None) ->
 
 def build_flex(scn: Scenario):
     """Validate and build a flexible ring scenario: returns a dict of everything `run` needs."""
-    check_common(scn)
+    check_common(scn, ("segments", "blocks"))
     if scn.tyre not in TYRE_NAMES and not is_tir(scn.tyre):
         raise ValueError(f"model = 'flexring' needs a built-in tyre ({', '.join(TYRE_NAMES)}) or an MF-Swift "
                          f"property file (.tir), not tyre = {scn.tyre!r}")

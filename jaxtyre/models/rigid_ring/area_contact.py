@@ -90,6 +90,15 @@ _OUT_OF_REACH = 1.0  # m, the sag given to offsets beyond the circle (softplus(-
 _BUCKET = 2048  # samples: profiles are edge-padded to a multiple (one compilation per length class)
 
 
+def check_contact(scn) -> None:
+    """`scn.contact` is one of `CONTACT_NAMES`, and the area contact is off the drum."""
+    if scn.contact not in CONTACT_NAMES:
+        raise ValueError(f"contact = {scn.contact!r} is unknown: choose one of {', '.join(CONTACT_NAMES)}")
+    if scn.contact != "cams" and scn.rig == "drum":
+        raise ValueError(f"contact = {scn.contact!r} applies to the rigid ring models off the drum, not on "
+                         f"rig = {scn.rig!r}")
+
+
 def sag(u, radius):
     r"""Height (m) of the circle of `radius` above its lowest point at horizontal offset `u` (m):
     $u^2 / (R + \sqrt{R^2 - u^2})$ (no cancellation); `_OUT_OF_REACH` for $|u| \ge R$."""

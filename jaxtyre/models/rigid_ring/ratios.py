@@ -35,18 +35,11 @@ import math
 
 import jax.numpy as jnp
 
-from .rigid_ring import static_deflection
-from .rigid_ring_geometry import MAX_CAM_LENGTH
+from .equations import static_deflection
+from .params import L_S_MAX_OVER_R0, MAX_CAM_LENGTH, RATIO_NAMES, TIR_KEYS, check_ratio, check_ratio_bounds  # noqa: F401
 
 #: The dimensionless geometry names, in the order of a .tir's [CONTACT_PATCH] (typed once, in
 #: `paramfile`, which reads them without importing a model).
-from ..paramfile import RATIO_NAMES  # noqa: E402
-#: The cam spacing built from the ratios is at most this many unloaded radii (a contact patch
-#: is a fraction of the radius; the cap bounds the window the cams are rebuilt in).
-L_S_MAX_OVER_R0 = 1.0
-#: The .tir keys they stand for.
-TIR_KEYS = {"ellips_length": "ELLIPS_LENGTH", "ellips_height": "ELLIPS_HEIGHT", "ellips_order": "ELLIPS_ORDER",
-            "ellips_shift": "ELLIPS_SHIFT", "q_ra1": "Q_RA1", "q_ra2": "Q_RA2"}
 
 
 def contact_half_length(p, load, q_ra1, q_ra2):
@@ -61,11 +54,11 @@ def ratios_of(p, load: float, tyre_name: str | None = None) -> dict[str, float]:
     r0 = float(p.r_free)
     a = float(p.a_half)
     if tyre_name == "tno_205_60r15":
-        from ..tyres import TNO
+        from .tyres import TNO
 
         q1, q2 = float(TNO.Q_RA1), float(TNO.Q_RA2)
     elif tyre_name is not None and tyre_name.lower().endswith(".tir"):  # a property file: its own law
-        from ..io.tir import tno_facts
+        from .tir import tno_facts
 
         f = tno_facts(tyre_name)
         q1, q2 = float(f.Q_RA1), float(f.Q_RA2)
@@ -112,45 +105,11 @@ def default_bounds(name: str, value: float) -> tuple[float, float]:
     raise ValueError(f"{name!r} is not a geometry ratio ({', '.join(RATIO_NAMES)})")
 
 
-def check_ratio(name: str, value) -> float:
-    """One ratio's value, checked against its physical range (ValueError naming the rule)."""
-    if name not in RATIO_NAMES:
-        raise ValueError(f"unknown geometry ratio {name!r} (known: {', '.join(RATIO_NAMES)})")
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"{name} = {value!r} is not a number") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} = {v!r} must be finite")
-    if name == "ellips_order" and v <= 1.0:
-        raise ValueError(f"{name} = {v:g} must be > 1 (a superellipse of order <= 1 has corners, not a rounded cam)")
-    if name == "ellips_length" and not 0 < v <= MAX_CAM_LENGTH:
-        raise ValueError(f"{name} = {v:g} must be in (0, {MAX_CAM_LENGTH:g}] unloaded radii (a cam longer than "
-                         f"{MAX_CAM_LENGTH:g} radii is not a tyre's filter; MF-Swift's TNO tyre has 1.46)")
-    if name in ("ellips_height", "ellips_shift") and v <= 0:
-        raise ValueError(f"{name} = {v:g} must be > 0")
-    if name in ("q_ra1", "q_ra2") and v < 0:
-        raise ValueError(f"{name} = {v:g} must be >= 0")
-    return v
-
-
-def check_ratio_bounds(bounds: dict) -> dict:
-    """`bounds` {ratio: (lower, upper)}: both ends inside the physical range, lower < upper
-    (a lower bound of 0 only for the q_ra)."""
-    out = {}
-    for n, (lo, hi) in bounds.items():
-        lo, hi = check_ratio(n, lo), check_ratio(n, hi)
-        if not (0 <= lo < hi if n in ("q_ra1", "q_ra2") else 0 < lo < hi):
-            raise ValueError(f"geometry bound {n} = [{lo:g}, {hi:g}] must satisfy 0 < lower < upper")
-        out[n] = (lo, hi)
-    return out
-
-
 def file_ratios(scn) -> dict:
     """The `[geometry]` ratios the scenario's tyre file and parameter file give (the latter wins)."""
     import os
 
-    from ..paramfile import load_params_file
+    from .paramfile import load_params_file
 
     out = {}
     for path in (scn.tyre, scn.params_file):

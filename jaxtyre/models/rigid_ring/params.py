@@ -150,3 +150,56 @@ def check_value(name: str, value) -> float:
     if name == "mu" and v > 5:
         raise ValueError(f"parameter mu = {v:g} must be <= 5 (friction coefficient)")
     return v
+
+
+#: Largest cam half length, in unloaded radii (ELLIPS_LENGTH).
+MAX_CAM_LENGTH = 3.0
+
+
+#: The dimensionless geometry (`models.rigid_ring_ratios.RATIO_NAMES`; typed here so that this
+#: module imports no model).
+RATIO_NAMES = ("ellips_length", "ellips_height", "ellips_order", "ellips_shift", "q_ra1", "q_ra2")
+
+
+#: The cam spacing built from the ratios is at most this many unloaded radii (a contact patch
+#: is a fraction of the radius; the cap bounds the window the cams are rebuilt in).
+L_S_MAX_OVER_R0 = 1.0
+
+
+#: The .tir keys they stand for.
+TIR_KEYS = {"ellips_length": "ELLIPS_LENGTH", "ellips_height": "ELLIPS_HEIGHT", "ellips_order": "ELLIPS_ORDER",
+            "ellips_shift": "ELLIPS_SHIFT", "q_ra1": "Q_RA1", "q_ra2": "Q_RA2"}
+
+
+def check_ratio(name: str, value) -> float:
+    """One ratio's value, checked against its physical range (ValueError naming the rule)."""
+    if name not in RATIO_NAMES:
+        raise ValueError(f"unknown geometry ratio {name!r} (known: {', '.join(RATIO_NAMES)})")
+    try:
+        v = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} = {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} = {v!r} must be finite")
+    if name == "ellips_order" and v <= 1.0:
+        raise ValueError(f"{name} = {v:g} must be > 1 (a superellipse of order <= 1 has corners, not a rounded cam)")
+    if name == "ellips_length" and not 0 < v <= MAX_CAM_LENGTH:
+        raise ValueError(f"{name} = {v:g} must be in (0, {MAX_CAM_LENGTH:g}] unloaded radii (a cam longer than "
+                         f"{MAX_CAM_LENGTH:g} radii is not a tyre's filter; MF-Swift's TNO tyre has 1.46)")
+    if name in ("ellips_height", "ellips_shift") and v <= 0:
+        raise ValueError(f"{name} = {v:g} must be > 0")
+    if name in ("q_ra1", "q_ra2") and v < 0:
+        raise ValueError(f"{name} = {v:g} must be >= 0")
+    return v
+
+
+def check_ratio_bounds(bounds: dict) -> dict:
+    """`bounds` {ratio: (lower, upper)}: both ends inside the physical range, lower < upper
+    (a lower bound of 0 only for the q_ra)."""
+    out = {}
+    for n, (lo, hi) in bounds.items():
+        lo, hi = check_ratio(n, lo), check_ratio(n, hi)
+        if not (0 <= lo < hi if n in ("q_ra1", "q_ra2") else 0 < lo < hi):
+            raise ValueError(f"geometry bound {n} = [{lo:g}, {hi:g}] must satisfy 0 < lower < upper")
+        out[n] = (lo, hi)
+    return out

@@ -64,11 +64,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..constants import G  # m/s^2 (re-exported: other modules import it from here)
-from ..road.drum import sag_curvature, sag_slope
-from ..fastmath import atan2
-from ..road.grid import interp_uniform
-from .flexring_params import MU_P_MAX, MU_P_MIN, MU_P_SLOPE, MU_V_DROP, MU_V_REF, FlexRingParams
+from ...constants import G  # m/s^2 (re-exported: other modules import it from here)
+from ...road.drum import sag_curvature, sag_slope
+from ...fastmath import atan2
+from ...road.grid import interp_uniform
+from .params import MU_P_MAX, MU_P_MIN, MU_P_SLOPE, MU_V_DROP, MU_V_REF, FlexRingParams
 
 WINDOW_FRACTION = 1.0 / 3.0  # of the belt, about its bottom, whose blocks may touch the road
 SIDEWALL_BLEND = 1e-3  # m, width of the sidewall's change from push to pull stiffness
@@ -344,7 +344,7 @@ def _in_window(start, m: int, n: int):
 
 def _forces_soa(p: FlexRingParams, road: ContactRoad, q, qdot, old_tips, dt, extension: bool = True):
     """`tyre_forces_soa`'s body: `old_tips(start, tips_unsheared)` gives the window's old block tips (w, n_b).
-    `extension=False` leaves out the extension's excess over the prestress (`flexring_extension`).
+    `extension=False` leaves out the extension's excess over the prestress (`flexring.extension`).
 
     Returns (Q, the window's new tips (w, n_b), f_n, f_t, the window's start)."""
     N = p.n_seg
@@ -493,7 +493,7 @@ def tyre_forces_window(p: FlexRingParams, road: ContactRoad, q, qdot, old: Windo
     whatever its old one (`friction`). Carrying (w, n_b) tips instead of the (N, n_b) table
     spares the integrator the table's write, which XLA would compute over the whole table (a
     scatter under vmap). `extension=False`: without the extension's excess over the prestress
-    (the `"imex"` scheme integrates it implicitly, `flexring_extension`).
+    (the `"imex"` scheme integrates it implicitly, `flexring.extension`).
     """
     Q, tips, f_n, f_t, start = _forces_soa(p, road, q, qdot,
                                            lambda start, fill: _shift_window(old.tips, start - old.start, p.n_seg, fill),
