@@ -22,6 +22,10 @@ import subprocess
 import sys
 import time
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 REF, STEADY = "data/flexring", "steady=0.15"
 COUPLINGS = ("k_x", "c_x", "k_z", "c_z", "k_theta", "c_theta", "k_vr", "c_vr", "k_cr", "c_cr")

@@ -34,6 +34,10 @@ import json
 import os
 import time
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 
 def _load():
     try:

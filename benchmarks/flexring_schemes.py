@@ -20,6 +20,10 @@ import math
 import os
 import time
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

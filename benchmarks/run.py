@@ -82,6 +82,10 @@ import sys
 import tempfile
 import time
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)

@@ -50,6 +50,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre  # noqa: F401  (enables float64)
 from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
 from jaxtyre.scenario import Scenario

@@ -102,6 +102,10 @@ import numpy as np
 
 import jax
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre  # noqa: F401
 from jaxtyre.fit import default_cpu_devices
 from jaxtyre.models import build

@@ -13,6 +13,10 @@ import sys
 
 import numpy as np
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre  # noqa: F401
 from jaxtyre.scenario import Scenario
 from jaxtyre.simulate import simulate

@@ -27,6 +27,10 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 from jaxtyre import road  # noqa: E402
 from jaxtyre.road.drum import contact_ratio, on_drum
 from jaxtyre.models.rigid_ring.roads import drum_envelope  # noqa: E402

@@ -47,6 +47,10 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 from jaxtyre.models.flexring.scenario import build_flex  # noqa: E402
 from jaxtyre.models.flexring.integrator import make_flex_simulator, rolling_start, stable_step  # noqa: E402
 from jaxtyre.models.flexring.equations import RIM_THETA, RIM_X  # noqa: E402

@@ -14,6 +14,10 @@ import time
 
 import numpy as np
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre  # noqa: F401
 from jaxtyre.models.rigid_ring.modes import find, modes
 from jaxtyre.models.rigid_ring.equations import MODELS

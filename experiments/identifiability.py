@@ -32,6 +32,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre  # noqa: F401
 from jaxtyre.fit import build_for_fit
 from jaxtyre.models.rigid_ring.ratios import RATIO_NAMES, apply_ratios, tyre_ratios

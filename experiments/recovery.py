@@ -34,6 +34,10 @@ import time
 import jax
 import numpy as np
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre  # noqa: F401
 from jaxtyre.fit import FitOptions, build_tests, run_fit
 from jaxtyre.identify import make_objective

@@ -31,6 +31,10 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "benchmarks"))
 
+import jaxtyre.cpu  # noqa: E402
+
+jaxtyre.cpu.configure()  # the command line's settings (jaxtyre/cpu.py), before JAX starts
+
 import jaxtyre as jt  # noqa: E402
 from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator  # noqa: E402
 

@@ -11,43 +11,50 @@ res = jt.fit(b, [jt.Measurement(t, Fx, Fz)], free=["k_z", "k_vr"], population=16
 jt.modes(b)
 ```
 
-Importing does three things, all for JAX's settings: float64 is switched on (stiffnesses
-span 1 to 1e8 and the identification loss compares forces of order 1e3 N to within 1e-3 N),
-Equinox's runtime errors become NaN (`EQX_ON_ERROR=nan`, unless set), and on an AVX-512 CPU
-XLA is asked for 512-bit vectors (`jaxtyre.cpu.prefer_wide_vectors`: a population runs
-1.2-1.4x faster, with bitwise the same forces; unless `XLA_FLAGS` sets a width already).
+Importing switches JAX to float64 and does nothing else: stiffnesses span 1 to 1e8 and the
+identification loss compares forces of order 1e3 N to within 1e-3 N (`JAXTYRE_FLOAT32=1` leaves
+JAX in float32, only to measure what float32 would buy). It sets no environment variable and
+no XLA flag, reads no file, and imports the rest of jaxtyre on first use of a name.
+`jaxtyre.cpu.configure()` makes the settings the command line uses (Equinox's checks as NaN,
+so the persistent compilation cache can hold the programs; 512-bit vectors on AVX-512 CPUs):
+call it first in a script or notebook that runs many fits.
 """
 
+import importlib as _importlib
 import os as _os
 
-# Equinox's runtime checks raise through a host callback, and JAX refuses to put a
-# program with host callbacks in the persistent compilation cache; as NaN they cost
-# nothing and every failure shows up as a non-finite (hence rejected) trace anyway.
-_os.environ.setdefault("EQX_ON_ERROR", "nan")
+import jax as _jax
 
-from .cpu import prefer_wide_vectors as _prefer_wide_vectors  # noqa: E402
-
-_prefer_wide_vectors()  # before JAX's CPU backend starts (see jaxtyre.cpu)
-
-import jax as _jax  # noqa: E402
-
-# JAXTYRE_FLOAT32=1 leaves JAX in float32: only for measuring what float32 would buy
-# (`benchmarks/run.py` reports its speed and peak error); never the default.
 _jax.config.update("jax_enable_x64", _os.environ.get("JAXTYRE_FLOAT32", "0") != "1")
 
-from .models.rigid_ring.params import TyreParams, QuarterCarParams, PARAM_NAMES, QUARTER_CAR_NAMES  # noqa: E402
-from .scenario import Scenario  # noqa: E402
-from .trace import Trace  # noqa: E402
-from .model import AbstractTyreModel, Built, modes
-from .models import MODEL_NAMES, build, get_model  # noqa: E402
-from .jacobian import Jacobian, jacobian  # noqa: E402
-from .measurement import Measurement, read_measurement  # noqa: E402
-from .fit import FitResult, fit  # noqa: E402
-from .models.rigid_ring.tyres import TYRE_NAMES, tyre  # noqa: E402
-from .models.rigid_ring import cosim  # noqa: E402  (the co-simulation step interface: jt.cosim.init / step)
+#: name -> the module that defines it (imported on first use: `import jaxtyre` stays light)
+_EXPORTS = {
+    "AbstractTyreModel": ".model", "Built": ".model", "modes": ".model",
+    "MODEL_NAMES": ".models", "build": ".models", "get_model": ".models", "register": ".models",
+    "Scenario": ".scenario", "Trace": ".trace",
+    "Jacobian": ".jacobian", "jacobian": ".jacobian",
+    "Measurement": ".measurement", "read_measurement": ".measurement",
+    "FitResult": ".fit", "fit": ".fit",
+    "TyreParams": ".models.rigid_ring.params", "QuarterCarParams": ".models.rigid_ring.params",
+    "PARAM_NAMES": ".models.rigid_ring.params", "QUARTER_CAR_NAMES": ".models.rigid_ring.params",
+    "TYRE_NAMES": ".models.rigid_ring.tyres", "tyre": ".models.rigid_ring.tyres",
+}
+#: submodules reachable as attributes (`jt.cosim.step`, `jt.cpu.configure`)
+_MODULES = {"cosim": ".models.rigid_ring.cosim", "cpu": ".cpu"}
 
-__all__ = [
-    "AbstractTyreModel", "Built", "FitResult", "Jacobian", "MODEL_NAMES", "Measurement", "PARAM_NAMES",
-    "QUARTER_CAR_NAMES", "QuarterCarParams", "Scenario", "TYRE_NAMES", "Trace", "TyreParams", "build",
-    "cosim", "fit", "get_model", "jacobian", "modes", "read_measurement", "tyre",
-]
+__all__ = sorted(list(_EXPORTS) + ["cosim"])
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(_importlib.import_module(_EXPORTS[name], __name__), name)
+    elif name in _MODULES:
+        value = _importlib.import_module(_MODULES[name], __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

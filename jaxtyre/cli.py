@@ -529,7 +529,7 @@ COMMANDS = {
     "modes": ("modal frequencies of the linearised model; writes modes.json", _add_modes_args, cmd_modes),
     "fit": ("identify parameters from measured tests; writes fitted.toml, history.csv, summary.json, fit.png",
             _add_fit_args, cmd_fit),
-    "sensitivity": ("autodiff Jacobians, +50 % study, ranking, reduction; writes sensitivity.csv, summary.json, "
+    "sensitivity": ("autodiff Jacobians, +50 %% study, ranking, reduction; writes sensitivity.csv, summary.json, "
                     "sensitivity.png", _add_sensitivity_args, cmd_sensitivity),
     "experiment": ("reproduce a seed figure/table; writes its CSV, PNG, summary.json", _add_experiment_args,
                    cmd_experiment),
@@ -558,6 +558,9 @@ def as_flags(msg: str) -> str:
 
 
 def main(argv=None) -> int:
+    from .cpu import configure
+
+    configure()  # EQX_ON_ERROR=nan (the persistent cache), wide vectors: before JAX starts (jaxtyre/cpu.py)
     parser = _Parser(prog="jaxtyre", description="differentiable in-plane tyre simulator")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     for name, (help_text, add_args, _) in COMMANDS.items():

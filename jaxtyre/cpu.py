@@ -1,8 +1,23 @@
-r"""The XLA CPU client: one thread for a single simulation, 512-bit vectors where the CPU has them.
+r"""The process's JAX settings, made explicit: `configure()`, one thread for a single simulation,
+512-bit vectors where the CPU has them.
+
+Importing `jaxtyre` changes no environment variable and no XLA flag (it only switches JAX to
+float64). `configure()` is what the command line, the benchmarks and the experiments call
+first; a notebook or script may call it too, before its first simulation:
+
+- `EQX_ON_ERROR=nan` (unless set): Equinox's runtime checks become NaN instead of raising
+  through a host callback. JAX refuses to put a program with host callbacks in the persistent
+  compilation cache, so without it every process compiles afresh; a failure then shows up
+  as a non-finite (hence rejected, `Trace.ok` False) trace.
+- on an AVX-512 CPU, 512-bit XLA vectors (`prefer_wide_vectors`, below): a vmapped
+  population (a fit) runs 1.2-1.4x faster, with bitwise the same forces.
+
+Both must come before the backend starts (the vectors) and before Equinox is imported (its
+error mode is read then; `configure` sets Equinox's setting too when it already was).
 
 ## Wide vectors
 
-`prefer_wide_vectors()` (run when `jaxtyre` is imported) asks XLA's CPU code generator for
+`prefer_wide_vectors()` (run by `configure()`) asks XLA's CPU code generator for
 512-bit vectors (`--xla_cpu_prefer_vector_width=512` in `XLA_FLAGS`; XLA's default is 256)
 on a CPU with AVX-512 (`avx512f` in `/proc/cpuinfo`). A vmapped population is elementwise
 arithmetic over the members, and each step's ~50 XLA kernels then take half the loop
@@ -61,6 +76,34 @@ def prefer_wide_vectors(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> b
         return False
     environ["XLA_FLAGS"] = (flags + " " + WIDE_VECTORS_FLAG).strip()
     return True
+
+
+def configure(environ=os.environ) -> dict:
+    """Set the process up as the command line does (see the module docstring): `EQX_ON_ERROR=nan`
+    unless set, and 512-bit XLA vectors on an AVX-512 CPU unless `XLA_FLAGS` sets a width.
+
+    Returns what holds afterwards: `{"eqx_on_error": mode, "wide_vectors": bool, "backend_started":
+    bool}` (the vectors take effect only if JAX's backend had not started yet)."""
+    import sys
+
+    environ.setdefault("EQX_ON_ERROR", "nan")
+    mode = environ["EQX_ON_ERROR"]
+    if "equinox" in sys.modules:  # read at Equinox's import: set its copies too
+        for name in ("equinox._config", "equinox._errors"):
+            mod = sys.modules.get(name)
+            if mod is not None and hasattr(mod, "EQX_ON_ERROR"):
+                mod.EQX_ON_ERROR = mode
+    started = False
+    try:
+        from jax._src import xla_bridge
+
+        started = bool(xla_bridge.backends_are_initialized())
+    except (ImportError, AttributeError):
+        pass
+    if not started:
+        prefer_wide_vectors(environ)
+    return {"eqx_on_error": mode, "wide_vectors": WIDE_VECTORS_FLAG in environ.get("XLA_FLAGS", ""),
+            "backend_started": started}
 
 
 def one_thread() -> bool:
