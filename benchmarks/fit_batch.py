@@ -64,7 +64,7 @@ def main() -> None:
         t_build = time.perf_counter() - t
         b0 = tests[0].built
         geometry = dict((g, (lo, hi)) for g, lo, hi in b0.model.geometry)
-        space = Space.make(b0.params, free, geometry or None, check=b0.model.check_free if geometry else None,
+        space = Space.make(b0.params, free, geometry or None, check=b0.model.check_free, bounds_of=b0.model.default_bounds,
                            ratios=tyre_ratios(b0.scenario, b0.params) if geometry else None)
         u0 = space.from_params(b0.params)
         U = np.clip(np.tile(u0, (a.population, 1))

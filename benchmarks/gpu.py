@@ -10,7 +10,7 @@ frey_ps2, default cleat, 10 km/h, 5778 N, 0.5 s, 2 kHz; `--duration` shortens it
    reference (`run.reference`: adaptive Tsit5 rtol 1e-10, run on the CPU device so the
    GPU's time goes to the sweep); then for populations 1024, 4096, 16384, 65536, 100000
    (`--pops`, `--max-population`) the production population path of `make bench`
-   (`run.jax_throughput`: `jax.jit(jax.vmap(built.run, in_axes=(axes, None, None)))`, couplings
+   (`run.jax_throughput`: `jax.jit(jax.vmap(built.solver.run, in_axes=(axes, None, None)))`, couplings
    log-uniform in [0.7, 1.3] x frey_ps2 by `solver_choice.population`, member 0 frey_ps2, the
    other parameters once,
    sharded over the devices): AOT compile timed apart, best of `--repeats` calls, sims/s, ok
@@ -554,7 +554,7 @@ def main(argv=None) -> int:
                         "quick": a.quick, "phase_ends_s": {k: v * B for k, v in SHARES.items()},
                         "fit": {"population": a.fit_population, "generations": a.fit_generations,
                                 "refine_steps": a.fit_refine_steps, **RECOVERY}},
-           "path_measured": ("run.jax_throughput: jax.jit(jax.vmap(built.run, in_axes=(axes, None, None))) over "
+           "path_measured": ("run.jax_throughput: jax.jit(jax.vmap(built.solver.run, in_axes=(axes, None, None))) over "
                              "couplings log-uniform in [0.7, 1.3] x frey_ps2 (member 0 nominal; the other parameters "
                              "once), sharded over "
                              "jax.devices(); AOT compile timed apart; sims/s = population / best call"),

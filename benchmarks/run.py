@@ -4,7 +4,7 @@ Every ratio is measured side by side in the same run, on the same machine, on th
 fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10 km/h,
 5778 N, 0.5 s, 2 kHz output).
 
-- **jaxtyre** (`jax_sims_per_s`): `jax.jit(jax.vmap(built.run, in_axes=(axes, None, None)))`
+- **jaxtyre** (`jax_sims_per_s`): `jax.jit(jax.vmap(built.solver.run, in_axes=(axes, None, None)))`
   over a population (default 2048) whose ten couplings are drawn log-uniformly in
   [0.7, 1.3] x frey_ps2 (`solver_choice.population`; member 0 is frey_ps2 itself), one per
   member, the tyre's other parameters once (`axes`: as the fit's evaluator passes what its
@@ -55,7 +55,7 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
   batch of 64 per member split over one XLA CPU device per core (`benchmarks/flexring_bench.measure`).
 - **profile** (`--skip-profile` to drop): per member-step cost of an RHS-only scan (the
   stages' RHS calls and nothing else), the same RKC2 steps through `diffrax.diffeqsolve` with
-  `SaveAt(ts)`, the full `built.run` (the fixed-step driver), and the fit's loss evaluator,
+  `SaveAt(ts)`, the full `built.solver.run` (the fixed-step driver), and the fit's loss evaluator,
   at `--profile-population`.
 - **scaling** (`--scaling`): sims/s for populations 64 .. `--scaling-max-pop` on 1 and 2
   CPU devices (each in a subprocess, `XLA_FLAGS=--xla_force_host_platform_device_count`).
@@ -320,7 +320,7 @@ def jax_throughput(b, n, repeats=2, run=None, keep=False):
     if n % n_dev:
         raise ValueError(f"--population {n} must be a multiple of the {n_dev} devices")
     P, axes, road = shard(make_population(b, n), b.road)
-    fv = jax.jit(jax.vmap(b.run if run is None else run, in_axes=(axes, None, None)))
+    fv = jax.jit(jax.vmap(b.solver.run if run is None else run, in_axes=(axes, None, None)))
     la, meter = loadavg(), CpuMeter()
     tr, c, times, compiled = time_batched(fv, (P, None, road), repeats, keep=True)
     res = {"population": n, "devices": n_dev, "compile_s": c, "wall_s": times,
@@ -338,7 +338,7 @@ def reference(b):
     from jaxtyre.models.rigid_ring.simulate import make_simulator
     from solver_choice import REF_SOLVER
 
-    run = jax.jit(make_simulator(b.rig, b.cfg, b.scenario.duration, b.scenario.sample_rate, REF_SOLVER))
+    run = jax.jit(make_simulator(b.rig, b.model.couplings, b.scenario.duration, b.scenario.sample_rate, REF_SOLVER))
     t0 = time.perf_counter()
     tr = jax.block_until_ready(run(b.params, None, b.road))
     return run, tr, time.perf_counter() - t0
@@ -377,10 +377,10 @@ def step_cost(b):
     from jaxtyre.models.rigid_ring.simulate import _vector_field
 
     spec = b.solver.spec
-    p = b.cfg.apply(b.params)
+    p = b.model.couplings.apply(b.params)
     y0, setup = b.rig.initial(p, b.extra)
     args = (p, b.road, setup, b.extra, b.rig)
-    term = diffrax.ODETerm(_vector_field(b.cfg))
+    term = diffrax.ODETerm(_vector_field(b.model.couplings))
     method = spec.diffrax_solver()
     t, h = 0.3, b.dt
     st0 = method.init(term, t, t + h, y0, args)
@@ -442,7 +442,7 @@ class ScipyBaseline:
 
         t0 = time.perf_counter()
         b = self.b
-        rig, cfg, road = b.rig, b.cfg, b.road
+        rig, cfg, road = b.rig, b.model.couplings, b.road
         p = cfg.apply(params)
         y0, setup = rig.initial(p, None)
         v0, unravel = ravel_pytree(y0)
@@ -504,7 +504,7 @@ def profile(b, n, repeats=2):
     from jaxtyre.identify import Space, make_objective, population_evaluator
     from jaxtyre.scenario import Scenario
 
-    rig, cfg, dt, dur = b.rig, b.cfg, b.dt, b.scenario.duration
+    rig, cfg, dt, dur = b.rig, b.model.couplings, b.dt, b.scenario.duration
     spec = b.solver.spec
     ts_out = np.linspace(0.0, dur, int(round(dur * b.scenario.sample_rate)) + 1)
     i0 = min(int(np.searchsorted(ts_out, b.t_start)), len(ts_out) - 2) if b.t_start > 0 else 0
@@ -544,7 +544,7 @@ def profile(b, n, repeats=2):
     P, axes, road = shard(make_population(b, n), b.road)
     rows = {}
     for name, fn in (("rhs_only_scan", rhs_only), ("diffeqsolve_saveat_ts", diffeqsolve_saveat),
-                     ("full_run", b.run)):
+                     ("full_run", b.solver.run)):
         _, comp, times = time_batched(jax.jit(jax.vmap(fn, in_axes=(axes, None, None))), (P, None, road), repeats)
         rows[name] = {"compile_s": comp, "wall_s": times, "us_per_member_step": 1e6 * min(times) / (n * n_steps)}
         print(f"  profile {name:<24} {rows[name]['us_per_member_step']:.3f} us per member-step "
@@ -554,9 +554,10 @@ def profile(b, n, repeats=2):
     tests = build_tests(FitOptions(measured=(os.path.join(ROOT, "data", "synthetic_cleat_10kmh.csv"),),
                                    scenario=Scenario()))
     base = tests[0].built.params
-    from jaxtyre.identify import DEFAULT_FREE
+    from jaxtyre.models import get_model
 
-    space = Space.make(base, DEFAULT_FREE)
+    model = get_model("rrt10")
+    space = Space.make(base, model.default_free(), bounds_of=model.default_bounds)
     evaluate = population_evaluator(make_objective(tests, space, base, "both"), n)
     u0 = space.from_params(base)
     U = np.clip(u0 + 0.05 * np.random.default_rng(0).standard_normal((n, len(u0))), 0, 1)
@@ -884,7 +885,7 @@ def main():
     if not a.skip_tsit5:
         from jaxtyre.models.rigid_ring.simulate import Solver, make_simulator
 
-        run5 = make_simulator(b.rig, b.cfg, scn.duration, scn.sample_rate, Solver(dt=b.dt, method="tsit5"),
+        run5 = make_simulator(b.rig, b.model.couplings, scn.duration, scn.sample_rate, Solver(dt=b.dt, method="tsit5"),
                               t_start=b.t_start)
         tsit5, tr5 = jax_throughput(b, a.population, a.repeats, run=run5)
         tsit5["rkc_speedup"] = jx["sims_per_s"] / tsit5["sims_per_s"]
@@ -899,7 +900,7 @@ def main():
     err_jax = peak_err(f_jax, f_ref)
     if tsit5 is not None:
         tsit5["peak_force_rel_err"] = peak_err(f_tsit5, f_ref)
-    tr_single = b.run(b.params, None, b.road)
+    tr_single = b.solver.run(b.params, None, b.road)
     err_single = peak_err(peak_features(tr_single.Fz, tr_single.Fx), f_ref)
     print(f"reference (adaptive Tsit5 rtol 1e-10, {ref_wall:.1f} s incl. compile): Fz_max {f_ref[0]:.3f}, "
           f"Fx_min {f_ref[1]:.3f}, Fx_max {f_ref[2]:.3f} N; jaxtyre peak error {err_jax:.2e}", flush=True)
@@ -1010,7 +1011,7 @@ def main():
         b32 = in_precision(b, "float32")  # road, rig and parameters in float32: the whole solve is
 
         def run32(p, qc, road):
-            return b.run(in_precision(p, "float32"), qc, road, b32.rig)
+            return b.solver.run(in_precision(p, "float32"), qc, road, b32.rig)
 
         f32, tr32 = jax_throughput(b32, a.population, a.repeats, run=run32)
         f32["dtype"] = str(np.asarray(tr32.Fz).dtype)
@@ -1098,7 +1099,7 @@ def main():
                      "speed_kmh": scn.speed_kmh, "load_N": scn.load, "duration_s": scn.duration,
                      "sample_rate_hz": scn.sample_rate, "dt_s": b.dt, "t_start_s": b.t_start},
         "baseline": ScipyBaseline.description,
-        "jaxtyre_path": ("jax.jit(jax.vmap(built.run, in_axes=(axes, None, None))) over the population (couplings "
+        "jaxtyre_path": ("jax.jit(jax.vmap(built.solver.run, in_axes=(axes, None, None))) over the population (couplings "
                          "log-uniform in [0.7, 1.3] x frey_ps2, member 0 = frey_ps2, one per member; the other "
                          "parameters once, as the fit passes them), sharded over jax.devices() "
                          "with a one-axis Mesh 'pop'; fixed-step RKC2 (the build's stages) dt 1e-4 s from "

@@ -137,7 +137,7 @@ def make_local(b, solver_obj, controller, dt0, max_steps, traced_dt=False):
     and `controller` are diffrax objects. With `traced_dt`, `run(p, qc, road, dt)` takes
     the (fixed) step as a traced argument so one compile serves a dt scan.
     """
-    rig, cfg, duration = b.rig, b.cfg, b.scenario.duration
+    rig, cfg, duration = b.rig, b.model.couplings, b.scenario.duration
     ts = sample_times(duration, b.scenario.sample_rate)
 
     def run(p, qc, road, dt=dt0):
@@ -287,7 +287,7 @@ def main(argv=None):
     meta["population"]["factor_max"] = float(factors.max())
 
     # ---- 1. reference -------------------------------------------------------
-    ref_run = make_simulator(b.rig, b.cfg, scn.duration, scn.sample_rate, REF_SOLVER)
+    ref_run = make_simulator(b.rig, b.model.couplings, scn.duration, scn.sample_rate, REF_SOLVER)
     tr_ref, ref_compile, ref_wall, _, _ = compile_and_time(jax.jit(ref_run), (p, None, b.road), 1)
     ref_fz, ref_fx = np.asarray(tr_ref.Fz), np.asarray(tr_ref.Fx)
     ref_feat = features(ref_fz, ref_fx)
@@ -353,7 +353,7 @@ def main(argv=None):
             solver = Solver(kind="fixed", dt=v["dt"])
         else:
             solver = Solver(kind="adaptive", rtol=v["rtol"], atol=v["atol"], dt=REF_SOLVER.dt)
-        run = make_simulator(b.rig, b.cfg, scn.duration, scn.sample_rate, solver)
+        run = make_simulator(b.rig, b.model.couplings, scn.duration, scn.sample_rate, solver)
         res = {"label": variant_label(v), **v, "loadavg_before": loadavg()}
 
         tr, c_s, w_s, all_s, _ = compile_and_time(jax.jit(run), (p, None, b.road), args.repeats)

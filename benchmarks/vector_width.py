@@ -1,7 +1,7 @@
 """XLA's CPU vector width, side by side: the population path compiled at 256 and at 512 bits.
 
 `jaxtyre.cpu.prefer_wide_vectors` asks XLA for 512-bit vectors on an AVX-512 CPU. This
-measures what that buys: `jax.jit(jax.vmap(built.run))` over the `make bench` population
+measures what that buys: `jax.jit(jax.vmap(built.solver.run))` over the `make bench` population
 (the default cleat test, couplings drawn as `benchmarks/run.py` draws them, sharded over one
 XLA CPU device per core as `jaxtyre fit` runs), compiled twice in one process with the
 per-compile option `xla_cpu_prefer_vector_width` = 256 (XLA's default) and 512, then called
@@ -51,7 +51,7 @@ def main(argv=None):
     rows = []
     for n in a.populations:
         P, axes, road = R.shard(R.make_population(b, n), b.road)
-        fv = jax.jit(jax.vmap(b.run, in_axes=(axes, None, None)))
+        fv = jax.jit(jax.vmap(b.solver.run, in_axes=(axes, None, None)))
         comp, outs, times = {}, {}, {}
         for w in (256, 512):
             t0 = time.perf_counter()

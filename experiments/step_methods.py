@@ -55,7 +55,7 @@ def case(speed, load):
     b = jt.build(jt.Scenario(speed_kmh=speed, load=load))
     P, axes = make_population(b, MEMBERS)
     dur, sr = b.scenario.duration, b.scenario.sample_rate
-    ref = jax.jit(jax.vmap(make_simulator(b.rig, b.cfg, dur, sr, REF_SOLVER, return_states=True), in_axes=(axes, None, None)))
+    ref = jax.jit(jax.vmap(make_simulator(b.rig, b.model.couplings, dur, sr, REF_SOLVER, return_states=True), in_axes=(axes, None, None)))
     R, ys = ref(P, None, b.road)
     fz_r, fx_r = np.asarray(R.Fz), np.asarray(R.Fx)
     f_ref = features(fz_r, fx_r)
@@ -63,7 +63,7 @@ def case(speed, load):
     lost = int(np.sum(np.asarray(R.Fz_road).min(-1) <= 0.0))
     rows = []
     for method, stages, dt in CANDIDATES:
-        run = jax.jit(jax.vmap(make_simulator(b.rig, b.cfg, dur, sr, Solver(dt=dt, method=method, stages=stages),
+        run = jax.jit(jax.vmap(make_simulator(b.rig, b.model.couplings, dur, sr, Solver(dt=dt, method=method, stages=stages),
                                               t_start=b.t_start), in_axes=(axes, None, None)))
         jax.block_until_ready(run(P, None, b.road))  # compile
         c0 = time.process_time()

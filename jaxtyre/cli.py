@@ -103,14 +103,17 @@ def _run(command, a) -> int:
 
 # ----------------------------------------------------------------------------- arguments
 
-def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
+def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True, flexring=True) -> None:
     from .models import DEFAULT_MODEL, model_names
 
     p.add_argument("--model", default=DEFAULT_MODEL, help=f"tyre model: {', '.join(model_names())}")
     p.add_argument("--tyre", default="frey_ps2",
                    help="built-in tyre name, an MF-Swift property file (.tir) or a parameter TOML file")
     p.add_argument("--params", dest="params_file", default=None, help="TOML file overriding parameters")
-    p.add_argument("--load", type=float, default=5778.0, help="static vertical wheel load, N")
+    p.add_argument("--load", type=float, default=None,
+                   help="static vertical wheel load, N (default: the tyre's nominal load: frey_ps2 5778, "
+                        "tno_205_60r15 and a .tir file their FNOMIN, van_225_70r15c 5616.225; a parameter "
+                        "TOML file 5778)")
     if need_rig:
         p.add_argument("--rig", default="fixed-axle", help="fixed-axle, quarter-car or drum (SAE J2730: --drum-radius)")
         p.add_argument("--drum-radius", type=float, default=None,
@@ -126,7 +129,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
                        help="time at which the wheel centre passes the obstacle centre, s (default duration/2)")
         p.add_argument("--sample-rate", type=float, default=2000.0, help="output samples per second")
         p.add_argument("--dt", type=float, default=None,
-                       help="integration step, s (default 1e-4; flexring: the longest stable step)")
+                       help="integration step, s, rounded down to divide the output interval (default: the rigid "
+                            "ring's cheapest stable RKC2 step of at most 1e-4 s and at most one output interval, "
+                            "its stages from the same rule; flexring: the longest stable step)")
         p.add_argument("--torque", type=float, default=0.0,
                        help="drive (+) or brake (-) torque on the rim, N m, a step at --torque-time (rigid ring)")
         p.add_argument("--torque-time", type=float, default=0.0, help="time of the torque step, s")
@@ -137,8 +142,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, need_rig=True) -> None:
         p.add_argument("--contact", default="cams",
                        help="rigid ring: its effective road from the two cams (cams) or the area contact (area: "
                             "docs/area_contact.md)")
-        p.add_argument("--segments", type=int, default=100, help="flexring: belt segments (50 .. 360)")
-        p.add_argument("--blocks", type=int, default=5, help="flexring: tread blocks per segment (1 .. 20)")
+        if flexring:
+            p.add_argument("--segments", type=int, default=100, help="flexring: belt segments (50 .. 360)")
+            p.add_argument("--blocks", type=int, default=5, help="flexring: tread blocks per segment (1 .. 20)")
         for name, kind in (("height", float), ("length", float), ("bevel", float), ("depth", float),
                            ("width", float), ("period", float), ("count", int)):
             p.add_argument(f"--{name}", type=kind, default=None, help=f"road option ({name}, SI units)")
@@ -158,6 +164,65 @@ def _scenario(a):
                     slip_ratio=getattr(a, "slip_ratio", None), slip_time=getattr(a, "slip_time", 0.0),
                     crg_v=getattr(a, "crg_v", None), drum_radius=getattr(a, "drum_radius", None),
                     contact=getattr(a, "contact", "cams"))
+
+
+#: (flag, dest) of the options that name a file (or, for --tyre and --road, a built-in name)
+FILE_FLAGS = (("--tyre", "tyre"), ("--road", "road"), ("--params", "params_file"), ("--bounds", "bounds"),
+              ("--measured", "measured"), ("--validate", "validate"))
+
+
+def _looks_like_file(value: str) -> bool:
+    """A path separator or a file extension (`.csv`, `.tir`, ...): meant as a file, not a built-in name."""
+    import re
+
+    return (os.sep in value or "/" in value
+            or re.fullmatch(r"\.[A-Za-z][A-Za-z0-9]{0,7}", os.path.splitext(value)[1]) is not None)
+
+
+def _check_files(a) -> None:
+    """A value meant as a file that does not exist: `--road 'x.csv': no such file` (before any work)."""
+    for flag, dest in FILE_FLAGS:
+        values = getattr(a, dest, None)
+        for v in values if isinstance(values, list) else (values,):
+            if v is None:
+                continue
+            path = v.partition("@")[0] if dest in ("measured", "validate") else v  # FILE.csv[@key=value,...]
+            if (dest in ("measured", "validate", "params_file", "bounds") or _looks_like_file(path)) \
+                    and not os.path.exists(path):
+                raise ValueError(f"{flag} {path!r}: no such file")
+
+
+def _resolve_load(a) -> None:
+    """`--load`, or the tyre's nominal load (`tyres.nominal_load`) when it is not given; sets
+    `a.load`, `a.load_source` (for the JSON files) and `a.load_note` (for the terminal)."""
+    if a.load is not None:
+        a.load_source = a.load_note = "--load"
+        return
+    from .models.rigid_ring.tyres import TYRE_NAMES, nominal_load
+
+    a.load = nominal_load(a.tyre)
+    if is_tir(a.tyre) or a.tyre == "tno_205_60r15":
+        a.load_source, a.load_note = "default: tyre nominal", "the tyre's nominal load, FNOMIN"
+    elif a.tyre in TYRE_NAMES:
+        a.load_source, a.load_note = "default: tyre nominal", "the tyre's nominal load"
+    else:
+        a.load_source, a.load_note = "default", "the default: a parameter file states no nominal load"
+
+
+def _load_line(a) -> str:
+    """The terminal's line on the load: `load: 4000 N (the tyre's nominal load, FNOMIN)`."""
+    return f"load: {a.load:g} N ({a.load_note})"
+
+
+def _with_load_source(d: dict, a) -> dict:
+    """`d` with `"load_source"` beside its `"load_N"` (at the end if it has none)."""
+    out = {}
+    for k, v in d.items():
+        out[k] = v
+        if k == "load_N":
+            out["load_source"] = a.load_source
+    out.setdefault("load_source", a.load_source)
+    return out
 
 
 # ----------------------------------------------------------------------------- commands
@@ -190,6 +255,7 @@ def cmd_simulate(a) -> int:
         raise ValueError(f"--out {a.out!r} exists and is not a folder")
     scn = _scenario(a)
     cols, summary, b = simulate(scn)
+    summary = _with_load_source(summary, a)
     failure = describe_failure(cols["t_s"], cols["Fx_N"], cols["Fz_N"], summary["ok"], _solver_text(summary["solver"]))
     names = ("trace.csv", "trace.tdx", "trace.png", "belt.png", "summary.json")
     out = _prepare_out(a.out, names)
@@ -222,6 +288,7 @@ def cmd_simulate(a) -> int:
         summary["wall_s"] = time.perf_counter() - t0
         write_json(os.path.join(out, "summary.json"), summary)
     f = summary["features"]
+    print(_load_line(a))
     print(f"{a.model} {a.tyre}: Fz static {f['Fz_static_N']:.1f} N, max {f['Fz_max_N']:.1f} N; "
           f"Fx {f['Fx_min_N']:.1f} .. {f['Fx_max_N']:.1f} N; compile {summary['compile_s']:.2f} s, "
           f"run {summary['run_s']:.3f} s -> {out}")
@@ -242,10 +309,11 @@ def cmd_modes(a) -> int:
     t0 = time.perf_counter()
     _positive("load", a.load)
     b = build(Scenario(model=a.model, tyre=a.tyre, load=a.load, params_file=a.params_file))
-    result = {"model": a.model, "tyre": a.tyre, "load_N": a.load, **modes(b)}
+    result = {"model": a.model, "tyre": a.tyre, "load_N": a.load, "load_source": a.load_source, **modes(b)}
     out = _prepare_out(a.out)
     result["wall_s"] = time.perf_counter() - t0
     write_json(os.path.join(out, "modes.json"), result)
+    print(_load_line(a))
     for cond in ("unloaded", "loaded"):
         print(f"{cond} ({'clamped rim, no road' if cond == 'unloaded' else f'fixed axle at {a.load:g} N'}):")
         print(f"  {'mode':32s} {'f_n [Hz]':>9s} {'zeta':>7s}")
@@ -335,12 +403,12 @@ def _series(text):
 def cmd_fit(a) -> int:
     from . import distributed
     from .fit import FitOptions, run_fit
-    from .identify import DEFAULT_FREE, load_bounds
+    from .identify import load_bounds
 
     t0 = time.perf_counter()
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise ValueError(f"--out {a.out!r} exists and is not a folder")
-    free = DEFAULT_FREE if a.free is None else tuple(s.strip() for s in a.free.split(",") if s.strip())
+    free = None if a.free is None else tuple(s.strip() for s in a.free.split(",") if s.strip())
     opts = FitOptions(measured=tuple(a.measured), scenario=_scenario(a), free=free, validate=tuple(a.validate),
                       bounds=load_bounds(a.bounds) if a.bounds else None, population=a.population,
                       generations=a.generations, refine_steps=a.refine_steps,
@@ -391,8 +459,10 @@ def _write_fit(a, r, t0) -> None:
         write_csv(os.path.join(out, "history.csv"), rows)
         write_fit_png(os.path.join(out, "fit.png"), r["tests"], r["history"], r["refine_history"])
         s["tests"] = [{k: v for k, v in t.items() if k != "trace"} for t in r["tests"]]
+        s["load_N"], s["load_source"] = a.load, a.load_source  # the tests' load where no @load= sets one
         s["wall_s"] = time.perf_counter() - t0
         write_json(os.path.join(out, "summary.json"), s)
+    print(_load_line(a))
     print(f"fit {a.model}: loss {s['loss_initial']:.4g} -> {s['loss_search']:.4g} (search) -> {s['loss_final']:.4g}; "
           f"{s['evaluations']} evaluations, {s['wall_s']:.1f} s -> {out}")
     def line(t):
@@ -426,15 +496,15 @@ def cmd_sensitivity(a) -> int:
 
     t0 = time.perf_counter()
     b = build(_scenario(a))
-    names = sens.parse_free(a.free, b.params, b.cfg)
+    names = sens.parse_free(a.free, b.params, sens.couplings_of(b))
     if a.n_least < 1:
         raise ValueError(f"--n-least = {a.n_least} must be >= 1")
-    nominal = b.run(b.params, b.qc, b.road)  # a study of a failed trace means nothing: exit 3 first
+    nominal = b.solver.run(b.params, b.extra, b.road)  # a study of a failed trace means nothing: exit 3 first
     check_trace(nominal.t, nominal.Fx, nominal.Fz, nominal.ok, _solver_text(b.model.summary(b)["solver"]),
                 "the nominal trace")
     st = sens.analyse(b, names, mode=a.jacobian, n_least=a.n_least, nested=a.reduce)
     summary = {"model": a.model, "tyre": a.tyre, "rig": a.rig, "road": a.road, "speed_kmh": a.speed,
-               "load_N": a.load, "duration_s": a.duration, "sample_rate_hz": a.sample_rate,
+               "load_N": a.load, "load_source": a.load_source, "duration_s": a.duration, "sample_rate_hz": a.sample_rate,
                "reduce": bool(a.reduce), **sens.summary(st)}
     out = _prepare_out(a.out)
     write_table(os.path.join(out, "sensitivity.csv"), *sens.sensitivity_table(st))
@@ -457,6 +527,7 @@ def cmd_sensitivity(a) -> int:
     write_json(os.path.join(out, "summary.json"), summary)
     r = summary["ranking"]
     red = summary["reduction"]
+    print(_load_line(a))
     print(f"{a.model} {a.tyre}: ranking {', '.join(r['order'])}; least 3 by dlog {', '.join(r['least3_dlog'])}, "
           f"by +50 % {', '.join(r['least3_perturb50'])}; suggested deletions "
           f"{', '.join(u['unit'] for u in red['suggested_deletions']) or 'none'}; accepted model "
@@ -465,10 +536,7 @@ def cmd_sensitivity(a) -> int:
 
 
 def _add_sensitivity_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--validate", action="append", default=[], metavar="FILE.csv[@key=value,...]",
-                   help="held-out test: simulated with the fitted parameters and reported (summary.json "
-                        "'validation'), not fitted; repeat for several")
-    _add_scenario_args(p)
+    _add_scenario_args(p, flexring=False)  # the study is the rigid ring's (its couplings)
     p.add_argument("--free", default=None,
                    help="comma list of parameters (default: the ten couplings the model keeps); any tyre parameter "
                         "except geometry and cams (r_eff, r_free, a_half, a_e, b_e, c_e, l_s), value > 0")
@@ -517,7 +585,8 @@ def _add_experiment_args(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--out", default=None, help="output folder (default out/NAME)")
     for name, (kind, text) in command_line_options().items():
-        p.add_argument("--" + name.replace("_", "-"), dest=name, type=kind, default=None, help=text)
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=kind, default=None,
+                       help=text.replace("%", "%%"))  # argparse formats help: a bare % is no format here
     p.add_argument("--cpu-devices", type=int, default=None,
                    help="JAX CPU devices for the experiments that shard a population (default: one per core)")
 
@@ -587,6 +656,9 @@ def main(argv=None) -> int:
             from .cpu import one_thread
 
             one_thread()  # one run: latency-bound, one XLA thread (jaxtyre/cpu.py says why)
+        _check_files(a)  # a file that is not there: said so, before any work
+        if hasattr(a, "load"):
+            _resolve_load(a)  # no --load: the tyre's own nominal load
         _enable_compilation_cache()
         return _run(COMMANDS[a.command][2], a)
     except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as e:

@@ -26,22 +26,21 @@ from . import features as feat
 from .failure import check_trace
 from . import distributed
 from .identify import (
-    DEFAULT_FREE, PRECISIONS, Background, CompileAhead, Space, build_test, make_objective, member,
+    PRECISIONS, Background, CompileAhead, Space, build_test, make_objective, member,
     population_evaluator, refine, refine_step, search
 )
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
 from .measurement import parse_measured_arg, read_measured
-from .models.rigid_ring.ratios import RATIO_NAMES, tyre_ratios
+from .models import build, get_model
 from .scenario import Scenario
-from .models import build
 
 
 @dataclasses.dataclass
 class FitOptions:
     measured: tuple  # of "file.csv[@key=value,...]"
     scenario: Scenario  # common options (model, tyre, rig, road, speed, load, params)
-    free: tuple = DEFAULT_FREE
+    free: Optional[tuple] = None  # None: the model's default_free()
     bounds: Optional[dict] = None
     population: int = 256
     generations: int = 40
@@ -137,33 +136,13 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
     `rigid_ring_ratios.default_bounds`), and the search space takes the same ones (the
     geometry window is sized for the largest cams they allow).
     """
-    from .models import get_model
-
     geometry = _fit_geometry(scn, free, bounds)
     return build(scn) if geometry is None else get_model(scn.model).build(scn, geometry=geometry)
 
 
 def _fit_geometry(scn: Scenario, free, bounds: Optional[dict] = None) -> Optional[dict]:
-    """{cam name: (lower, upper)} of the free cams of `scn`'s tyre at its load (None: no cam is free)."""
-    from .models import get_model
-    from .models.rigid_ring.geometry import GEOMETRY_NAMES
-    from .models.rigid_ring.ratios import RATIO_NAMES
-
-    cams = [n for n in free if n in GEOMETRY_NAMES + RATIO_NAMES]
-    if not cams:
-        return None
-    model = get_model(scn.model)
-    if not hasattr(model, "with_geometry"):
-        raise ValueError(f"free = {cams[0]!r}: model {scn.model} has no enveloping cams")
-    from .models.rigid_ring.geometry import default_bounds as cam_bounds
-    from .models.rigid_ring.ratios import default_bounds as ratio_bounds
-    from .models.rigid_ring.ratios import tyre_ratios
-    from .models.rigid_ring.load import load_tyre
-
-    p, _ = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
-    ratios = tyre_ratios(scn, p) if set(cams) & set(RATIO_NAMES) else {}
-    given = bounds or {}
-    return {n: given.get(n) or (ratio_bounds(n, ratios[n]) if n in ratios else cam_bounds(n, p)) for n in cams}
+    """The free parameters that reshape `scn`'s build, with their bounds (`AbstractTyreModel.fit_geometry`)."""
+    return get_model(scn.model).fit_geometry(scn, free, bounds)
 
 
 def _alike_key(scn: Scenario) -> Scenario:
@@ -260,16 +239,12 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None, held_out=()) 
     t0 = time.perf_counter() if t0 is None else t0
     model = tests[0].built.model
     base = tests[0].built.params
-    removed = set(getattr(model, "couplings", None).removed) if hasattr(model, "couplings") else set()
-    free = tuple(n for n in opts.free if n not in removed)
-    geometry = dict((n, (lo, hi)) for n, lo, hi in getattr(model, "geometry", ()))
-    # the rigid ring keeps its own rules (and messages) unless its cams are free
-    check = None if hasattr(model, "couplings") and not geometry else model.check_free
-    ratios = None
-    if set(geometry) & set(RATIO_NAMES):  # the cams follow the dimensionless geometry at each test's load
-        ratios = tyre_ratios(tests[0].built.scenario, base)
-    space = Space.make(base, free, {**geometry, **(opts.bounds or {})} or None, check=check, ratios=ratios,
-                       series=tuple(opts.series))
+    free = model.fit_names(model.default_free() if opts.free is None else opts.free)
+    geometry = model.free_geometry()
+    # the cams may follow the dimensionless geometry at each test's load (the rigid ring's ratios)
+    ratios = model.geometry_ratios(tests[0].built.scenario, base, geometry)
+    space = Space.make(base, free, {**geometry, **(opts.bounds or {})} or None, check=model.check_free, ratios=ratios,
+                       series=tuple(opts.series), bounds_of=model.default_bounds)
     if opts.search_precision not in PRECISIONS:
         raise ValueError(f"--search-precision {opts.search_precision!r} must be one of {', '.join(PRECISIONS)}")
     # one compiled evaluator for everything exact: it returns each member's forces too
@@ -314,7 +289,7 @@ def fit_tests(tests, opts: FitOptions, t0: Optional[float] = None, held_out=()) 
 
 def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate, evaluate_one, u0, loss_initial,
                           forces_initial, meta, held_out=()):
-    geo_dims = tuple(i for i, n in enumerate(space.names) if n in RATIO_NAMES)
+    geo_dims = tuple(i for i, n in enumerate(space.names) if n in dict(space.ratios))
     design = (2 if geo_dims else 0) if opts.design is None else opts.design
     smooth, step = None, None
     if opts.refine_steps > 0:  # the refinement's step compiles while the search runs

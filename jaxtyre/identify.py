@@ -54,50 +54,22 @@ from .distributed import on_main
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
 from .model import solve_stacked, solve_stacked_flat, stack_groups
-from .models.rigid_ring.params import COUPLING_NAMES, PARAM_NAMES, TyreParams
+
 
 PENALTY = 1.0e6
 ALGORITHMS = ("cma-es", "ga")
-DEFAULT_FREE = COUPLING_NAMES
 
 
 # ----------------------------------------------------------------------------- bounds
 
 def default_bounds(name: str, value: float) -> tuple[float, float]:
-    """Seed paper's bounds for the couplings; a factor 3 either side for anything else."""
-    if name.startswith("k_") and name in COUPLING_NAMES:
-        return 1.0, 1.0e8
-    if name.startswith("c_") and name in COUPLING_NAMES:
-        return 1.0, 1.0e4
+    """Bounds of a parameter no model names: a factor 3 either side (`AbstractTyreModel.default_bounds`)."""
     return value / 3.0, value * 3.0
-
-
-def check_free(names) -> tuple[str, ...]:
-    names = tuple(names)
-    for n in names:
-        if n not in PARAM_NAMES:
-            raise ValueError(f"--free {n!r} is not a tyre parameter (known: {', '.join(PARAM_NAMES)})")
-        if n == "mu":
-            raise ValueError("--free mu: mu may not be fitted in log space from 0; fix it in --params")
-        if n in BUILD_TIME_NAMES:
-            raise ValueError(f"--free {n}: the enveloping cams and the contact half length shape the effective "
-                             f"road, which is built once per test, so fitting {n} would change nothing; "
-                             f"set it in --params")
-    if len(set(names)) != len(names):
-        raise ValueError(f"--free {','.join(names)}: a name is given twice")
-    if not names:
-        raise ValueError("--free: at least one parameter is needed")
-    return names
 
 
 #: Names that may have a lower bound of 0, searched in a linear coordinate then (the
 #: contact-length coefficients: MF-Swift's law with one of its two terms absent).
 LINEAR_FROM_ZERO = ("q_ra1", "q_ra2")
-
-#: Parameters used only when a test is built (the effective road's cams; the contact half
-#: length the tyre derivation already used): a member's value of them would have no effect.
-BUILD_TIME_NAMES = ("a_e", "b_e", "c_e", "l_s", "a_half")
-
 
 @dataclasses.dataclass(frozen=True)
 class Space:
@@ -118,15 +90,17 @@ class Space:
 
     @staticmethod
     def make(base, names, bounds: Optional[dict] = None, check: Optional[Callable] = None,
-             ratios: Optional[dict] = None, series: tuple = ()) -> "Space":
+             ratios: Optional[dict] = None, series: tuple = (), bounds_of: Optional[Callable] = None) -> "Space":
         """The space of `names` around `base` (any parameter pytree with `.replace`);
-        `check(names)` validates the names (default: the rigid ring's `check_free`);
+        `check(names)` validates the names (default: none); `bounds_of(name, value)` the default
+        bounds (the model's `default_bounds`; default a factor 3 either side);
         `ratios` {name: value}: the geometry ratios (all six) when any may be free;
         `series` ((a, b), ...): free spring pairs searched as series stiffness and ratio."""
         from .models.rigid_ring.ratios import RATIO_NAMES, check_ratio_bounds
         from .models.rigid_ring.ratios import default_bounds as ratio_bounds
 
-        names = (check if check is not None else check_free)(names)
+        names = tuple(names) if check is None else check(names)
+        bounds_of = default_bounds if bounds_of is None else bounds_of
         bounds = dict(bounds or {})
         for n in bounds:
             if n not in names:
@@ -139,7 +113,7 @@ class Space:
         lo, hi, linear = [], [], []
         for n in names:
             v = float(ratios[n]) if n in RATIO_NAMES else float(getattr(base, n))
-            a, b = bounds.get(n) or (ratio_bounds(n, v) if n in RATIO_NAMES else default_bounds(n, v))
+            a, b = bounds.get(n) or (ratio_bounds(n, v) if n in RATIO_NAMES else bounds_of(n, v))
             lin = n in LINEAR_FROM_ZERO and a == 0
             if not (np.isfinite(a) and np.isfinite(b) and (0 <= a < b if lin else 0 < a < b)):
                 raise ValueError(f"--bounds: {n} = [{a:g}, {b:g}] must satisfy 0 < lower < upper")
@@ -180,7 +154,7 @@ class Space:
         out.update({n: v for n, v in self.values(u).items() if n in out})
         return out
 
-    def to_params(self, u, base: TyreParams, load=None) -> TyreParams:
+    def to_params(self, u, base, load=None):
         """`base` with the free parameters at `u`; with `ratios`, the cams and contact half length
         rebuilt at `load` (N, the test's static load; needed then)."""
         vals = self.values(u)
@@ -194,7 +168,7 @@ class Space:
             p = apply_ratios(p, load, self.geometry(u))
         return p
 
-    def from_params(self, p: TyreParams, ratios: Optional[dict] = None) -> np.ndarray:
+    def from_params(self, p, ratios: Optional[dict] = None) -> np.ndarray:
         """The coordinates of `p` (geometry ratios from `ratios`, default the space's own)."""
         r = dict(self.ratios)
         r.update(ratios or {})
@@ -304,7 +278,7 @@ def in_precision(tree, precision: str):
     return jax.tree_util.tree_map(cast, tree)
 
 
-def make_objective(tests, space: Space, base: TyreParams, kind: str = "both",
+def make_objective(tests, space: Space, base, kind: str = "both",
                    smooth_tau: Optional[float] = None, forward_mode: bool = False,
                    with_forces: bool = False, with_exact: bool = False, precision: str = "float64") -> Callable:
     """`f(u) -> loss` summed over the tests (exact peaks if `smooth_tau` is None).

@@ -129,35 +129,6 @@ class Built(eqx.Module):
         """m/s, the forward speed as built."""
         return float(self.rig.speed)
 
-    # --- the rigid ring's solve functions by their older names (sensitivity, experiments)
-    def _rigid(self, what: str):
-        if not hasattr(self.model, "couplings"):
-            raise ValueError(f"model = {self.model.name!r} has no rim-ring couplings: {what} applies to the "
-                             f"rigid ring models (rrt10, rrt8, rrt7)")
-
-    @property
-    def run(self):
-        """Rigid ring: the jitted `run(p, qc, road) -> Trace` (reverse mode) at the built rig."""
-        self._rigid("the coupling sensitivity and reduction study")
-        return self.solver.run
-
-    @property
-    def run_fwd(self):
-        """Rigid ring: as `run`, forward-mode differentiable."""
-        self._rigid("the coupling sensitivity and reduction study")
-        return self.solver.run_fwd
-
-    @property
-    def qc(self):
-        """Rigid ring: the quarter car's parameters (None on the fixed axle)."""
-        return self.extra
-
-    @property
-    def cfg(self):
-        """Rigid ring: the couplings (RRT10, RRT8, RRT7)."""
-        self._rigid("the coupling sensitivity and reduction study")
-        return self.model.couplings
-
 
 class AbstractTyreModel(eqx.Module):
     r"""What every tyre model supplies (see the module docstring for the table).
@@ -233,6 +204,31 @@ class AbstractTyreModel(eqx.Module):
     def figures(self, b: Built, tr: Trace) -> dict:
         """Extra figures `simulate` writes for this model: `{file name: matplotlib Figure}`."""
         return {}
+
+    def fit_names(self, names) -> tuple[str, ...]:
+        """The free names as the fit takes them: a variant may drop names it removes (RRT8 has
+        no k_theta). Default: `names` as given."""
+        return tuple(names)
+
+    def default_bounds(self, name: str, value: float) -> tuple[float, float]:
+        """Search bounds of parameter `name` around its value: default a factor 3 either side."""
+        return value / 3.0, value * 3.0
+
+    def fit_geometry(self, scn, free, bounds: dict | None = None) -> dict | None:
+        """`{name: (lower, upper)}` of the free parameters that reshape the build itself (the rigid
+        ring's enveloping cams, rebuilt inside the solve: `build(scn, geometry=...)`); None
+        when none of `free` does. Default: None (a model whose parameters all act at run time)."""
+        return None
+
+    def free_geometry(self) -> dict:
+        """`{name: (lower, upper)}` of the build-reshaping parameters this model instance was
+        built with free (`fit_geometry`); default {}."""
+        return {}
+
+    def geometry_ratios(self, scn, params, geometry: dict) -> dict | None:
+        """The dimensionless geometry the free `geometry` follows at each test's load (the rigid
+        ring's MF-Swift ratios: `identify.Space`), or None. Default: None."""
+        return None
 
     def check_free(self, names) -> tuple[str, ...]:
         """`names` if all may be fitted, else ValueError naming the first that may not."""

@@ -140,6 +140,17 @@ MODAL_STEP = 1e-3  # step in ln(theta) of the modal central differences
 
 # ----------------------------------------------------------------------------- inputs
 
+def couplings_of(b) -> Couplings:
+    """The rigid ring's couplings of the built test `b` (the study varies and removes them); a
+    ValueError for a model without them."""
+    from .models.rigid_ring.model import RigidRingModel
+
+    if not isinstance(b.model, RigidRingModel):
+        raise ValueError(f"model = {b.model.name!r} has no rim-ring couplings: the coupling sensitivity and reduction "
+                         f"study applies to the rigid ring models (rrt10, rrt8, rrt7)")
+    return b.model.couplings
+
+
 def default_free(cfg: Couplings) -> tuple[str, ...]:
     """The ten couplings less those the model removes (RRT8: no k_theta, c_theta)."""
     return tuple(n for n in COUPLING_NAMES if n not in cfg.removed)
@@ -209,7 +220,7 @@ def simulator(b, cfg: Couplings | None = None, mode: str = "reverse", params=Non
         from .models.rigid_ring.step import STABILITY_MARGIN, cheapest_step, spectrum
         from .models.rigid_ring.rkc import stages_for
 
-        ev = spectrum(params, b.cfg if cfg is None else cfg, scn.load)
+        ev = spectrum(params, couplings_of(b) if cfg is None else cfg, scn.load)
         need = stages_for(ev, solver.dt, STABILITY_MARGIN)
         if need is not None:
             solver = dataclasses.replace(solver, stages=max(need, solver.stages))
@@ -218,7 +229,7 @@ def simulator(b, cfg: Couplings | None = None, mode: str = "reverse", params=Non
             if fix is not None:
                 solver = dataclasses.replace(solver, dt=fix[0], stages=fix[1])
     adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
-    return make_simulator(b.rig, b.cfg if cfg is None else cfg, scn.duration, scn.sample_rate, solver,
+    return make_simulator(b.rig, couplings_of(b) if cfg is None else cfg, scn.duration, scn.sample_rate, solver,
                           adjoint=adjoint)
 
 
@@ -439,9 +450,9 @@ def run_model(b, cfg: Couplings | None = None, run=None):
     """Simulate a built scenario with `cfg` (default its own); `(trace, features)` as numpy."""
     if run is None:
         run = jax.jit(simulator(b, cfg, mode="reverse"))
-    tr = jax.block_until_ready(run(b.params, b.qc, b.road))
+    tr = jax.block_until_ready(run(b.params, b.extra, b.road))
     if not bool(tr.ok):
-        raise ValueError(f"the simulation of model {(cfg or b.cfg).name} fails (non-finite forces or solver failure)")
+        raise ValueError(f"the simulation of model {(cfg or couplings_of(b)).name} fails (non-finite forces or solver failure)")
     win = feature_windows(b)
     vals, times = exact_features(tr.t, tr.Fx, tr.Fz, win)
     tr = jax.tree_util.tree_map(np.asarray, tr)
@@ -572,25 +583,25 @@ def analyse(b, names: Sequence[str], mode: str = "forward", n_least: int = N_LEA
     run_j = simulator(b, mode=mode)
     logv = log_values(b.params, names)
     t0 = time.perf_counter()
-    compiled = _jacobian.lower(run_j, names, mode, logv, b.params, b.qc, b.road, win).compile()
+    compiled = _jacobian.lower(run_j, names, mode, logv, b.params, b.extra, b.road, win).compile()
     t1 = time.perf_counter()
-    jac = feature_jacobian(run_j, b.params, b.qc, b.road, names, win, mode)
+    jac = feature_jacobian(run_j, b.params, b.extra, b.road, names, win, mode)
     t2 = time.perf_counter()
     timing.update(jacobian_mode=mode, jacobian_compile_s=t1 - t0, jacobian_run_s=t2 - t1,
                   jacobian_xla_memory=_memory(compiled))
     run_p = simulator(b, mode="reverse")
-    pert = perturbation_study(run_p, b.params, b.qc, b.road, names, win)
+    pert = perturbation_study(run_p, b.params, b.extra, b.road, names, win)
     t3 = time.perf_counter()
     timing["perturbation_batch_s"] = t3 - t2
     scales = feature_scales(jac.values, jac.static, b.scenario.load)
     ranking = rank(names, jac.J, pert.perturbed - pert.base, scales)
-    reduction = suggest_reduction(ranking, b.cfg, n_least)
+    reduction = suggest_reduction(ranking, couplings_of(b), n_least)
     full_trace, full_values, _ = run_model(b, run=jax.jit(run_p))
     check = check_reduction(b, reduction, full_trace, full_values, scales, nested) if reduction.steps else \
         {"checked": [], "accepted_model": None, "traces": {}}
     t4 = time.perf_counter()
     timing["reduction_check_s"] = t4 - t3
-    modal = modal_sensitivity(b.params, b.cfg, b.scenario.load, names) if with_modes else []
+    modal = modal_sensitivity(b.params, couplings_of(b), b.scenario.load, names) if with_modes else []
     timing["modal_s"] = time.perf_counter() - t4
     values = np.array([float(getattr(b.params, n)) for n in names])
     return Study(names, values, jac, pert, scales, ranking, reduction, check, modal, full_trace, timing)

@@ -24,7 +24,7 @@ def test_varies_follows_the_data_flow():
 
 def test_free_springs_vary_and_the_tyre_stays():
     b = jt.build(jt.Scenario(duration=0.2))
-    space = Space.make(b.params, ("k_vr", "c_vr"))
+    space = Space.make(b.params, ("k_vr", "c_vr"), bounds_of=b.model.default_bounds)
     flags = varies(lambda u: space.to_params(u, b.params), jnp.zeros(space.dim))
     moving = {n for n, f in zip(jt.PARAM_NAMES, (getattr(flags, n) for n in jt.PARAM_NAMES)) if f}
     assert moving == {"k_vr", "c_vr"}
@@ -36,7 +36,7 @@ def test_free_geometry_moves_the_cams_and_contact_length():
     free = ("k_vr", "ellips_length")
     b = build_for_fit(jt.Scenario(duration=0.2), free)
     geometry = dict((n, (lo, hi)) for n, lo, hi in b.model.geometry)
-    space = Space.make(b.params, free, geometry, check=b.model.check_free,
+    space = Space.make(b.params, free, geometry, check=b.model.check_free, bounds_of=b.model.default_bounds,
                        ratios=tyre_ratios(b.scenario, b.params))
     flags = varies(lambda u: space.to_params(u, b.params, b.scenario.load), jnp.zeros(space.dim))
     # the leaves a change of the coordinates actually moves (a finite difference) are all marked

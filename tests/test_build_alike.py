@@ -87,7 +87,7 @@ def test_stacked_objective_matches_the_tests_built_apart(alike, apart):
     geometry = dict((n, (lo, hi)) for n, lo, hi in alike[0].model.geometry)
     from jaxtyre.models.rigid_ring.ratios import tyre_ratios
 
-    space = Space.make(base, FREE, geometry, check=alike[0].model.check_free,
+    space = Space.make(base, FREE, geometry, check=alike[0].model.check_free, bounds_of=alike[0].model.default_bounds,
                        ratios=tyre_ratios(alike[0].scenario, base))
     u = np.clip(space.from_params(base) + 0.03, 0.0, 1.0)
     f_alike = jax.jit(make_objective(tests(alike), space, base, "both"))
@@ -150,7 +150,7 @@ def test_flat_population_batch_matches_the_nested_one(which, alike, alike_no_cam
         tests.append(build_test("t", b, np.asarray(tr.t), np.asarray(tr.Fx) + 5.0, np.asarray(tr.Fz) - 20.0))
     base = alike[0].params
     geometry = dict((n, (lo, hi)) for n, lo, hi in alike[0].model.geometry)
-    space = Space.make(base, free, geometry or None, check=alike[0].model.check_free,
+    space = Space.make(base, free, geometry or None, check=alike[0].model.check_free, bounds_of=alike[0].model.default_bounds,
                        ratios=tyre_ratios(alike[0].scenario, base) if geometry else None)
     f = make_objective(tests, space, base, "both", with_forces=True)
     U = np.clip(space.from_params(base) + 0.05 * np.random.default_rng(5).standard_normal((4, space.dim)), 0, 1)
@@ -178,7 +178,7 @@ def test_python_fit_builds_its_other_tests_alike(apart):
     res = jt.fit(b, ms, free=free, population=4, generations=0, refine_steps=0, seed=0)
     tests = [build_test("t", bb, np.asarray(m.t), np.asarray(m.Fx), np.asarray(m.Fz))
              for bb, m in zip([build_for_fit(a.scenario, free) for a in apart[1:]], ms)]
-    space = Space.make(b.params, free)
+    space = Space.make(b.params, free, bounds_of=b.model.default_bounds)
     expected = float(jax.jit(make_objective(tests, space, b.params, "both"))(space.from_params(b.params)))
     assert res.loss_initial > 0.0
     assert abs(res.loss_initial - expected) <= 1e-8 * expected

@@ -266,7 +266,7 @@ def test_quarter_car_from_params_file(tmp_path):
     qc.write_text("m_body = 400.0\nk_susp = 30000.0\nc_susp = 2000.0\nm_unsprung = 45.0\n")
     b = build(Scenario(rig="quarter-car", tyre="tno_205_60r15", params_file=str(qc), road="bump",
                        speed_kmh=20.0, duration=0.3, sample_rate=1000.0))
-    assert b.qc.to_dict() == {"m_body": 400.0, "k_susp": 30000.0, "c_susp": 2000.0, "m_unsprung": 45.0}
+    assert b.extra.to_dict() == {"m_body": 400.0, "k_susp": 30000.0, "c_susp": 2000.0, "m_unsprung": 45.0}
     # three of the four are not enough: the error names what is missing
     qc.write_text("m_body = 400.0\nk_susp = 30000.0\nc_susp = 2000.0\n")
     rc, stdout, stderr = cli("simulate", "--rig", "quarter-car", "--tyre", "tno_205_60r15", "--params", qc,
@@ -290,7 +290,7 @@ def test_light_load_is_no_quarter_car_error_on_the_fixed_axle():
     from jaxtyre.models import build
 
     b = build(Scenario(load=300.0, dt=5e-6, duration=0.3, sample_rate=1000.0))
-    assert b.qc is None and b.scenario.load == 300.0
+    assert b.extra is None and b.scenario.load == 300.0
 
 
 def test_road_step(tmp_path):

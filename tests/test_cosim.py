@@ -35,7 +35,7 @@ def outside_quarter_car(b, h: float):
 
     Returns Fz (N) and the axle's kinematic acceleration (m/s^2) at the built-in's sample times.
     """
-    p, qc, road, v, x0 = b.params, b.qc, b.road, b.speed, b.x_start
+    p, qc, road, v, x0 = b.params, b.extra, b.road, b.speed, b.x_start
     m_r = float(qc.m_unsprung - p.m_ring - p.m_tread)  # the rim: the tyre model holds ring and tread
     m_s, k_s, c_s, i_r = float(qc.m_body), float(qc.k_susp), float(qc.c_susp), float(p.i_rim)
     tyre = cosim.HostTyre(cosim.init(p, (m_s + m_r) * G, v, x=x0, prescribed_spin=True), h, road)

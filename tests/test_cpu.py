@@ -76,7 +76,7 @@ def test_vector_width_does_not_change_the_forces():
     k = np.array([0.8, 1.0, 1.25])  # three members: the couplings scaled together
     P = jax.tree_util.tree_map(lambda x: jax.numpy.stack([x] * 3), b.params)
     P = P.replace(**{n: float(getattr(b.params, n)) * k for n in COUPLING_NAMES})
-    fv = jax.jit(jax.vmap(b.run, in_axes=(0, None, None)))
+    fv = jax.jit(jax.vmap(b.solver.run, in_axes=(0, None, None)))
     out = {w: fv.lower(P, None, b.road).compile({"xla_cpu_prefer_vector_width": str(w)})(P, None, b.road)
            for w in (256, 512)}
     scale = float(np.max(np.abs(np.asarray(out[256].Fz))))

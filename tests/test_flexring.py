@@ -353,7 +353,7 @@ def test_smoother_than_a_point_contact(cleat):
     z = np.asarray(prof.z)
     slope = np.gradient(z, prof.dx)
     point = EffectiveRoad(prof.x0, prof.dx, jnp.asarray(z), jnp.asarray(slope), jnp.asarray(slope))
-    tr = rb.run(rb.params, rb.qc, point)
+    tr = rb.solver.run(rb.params, rb.extra, point)
     fz_point = np.asarray(tr.Fz)
 
     def roughness(fz):

@@ -17,6 +17,7 @@ import pytest
 import jaxtyre  # noqa: F401
 from jaxtyre.cli import main
 from jaxtyre.fit import FitOptions, build_tests
+from jaxtyre.models import get_model
 from jaxtyre.identify import PENALTY, Space, make_objective, population_evaluator, search
 from jaxtyre.scenario import Scenario
 from jaxtyre.simulate import simulate
@@ -24,6 +25,8 @@ from jaxtyre.models.rigid_ring.tyres import tyre
 
 SHORT = dict(duration=0.3, t_obstacle=0.15, sample_rate=1000.0, dt=1e-4)
 TRUTH = {"k_x": 1.2, "c_z": 1.3, "k_vr": 0.9, "c_cr": 0.8}  # factors on frey_ps2
+
+RRT10_BOUNDS = get_model("rrt10").default_bounds  # the seed paper's coupling bounds
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +56,7 @@ def _problem(path, free=("k_x", "c_z", "k_vr", "c_cr"), bounds=None):
     opts = FitOptions(measured=(path,), scenario=Scenario(**{k: v for k, v in SHORT.items() if k != "duration"}))
     tests = build_tests(opts)
     base = tests[0].built.params
-    return tests, base, Space.make(base, free, bounds)
+    return tests, base, Space.make(base, free, bounds, bounds_of=RRT10_BOUNDS)
 
 
 def _u_truth(space, base):
@@ -212,7 +215,7 @@ def test_tests_at_two_loads_keep_their_own_load_dependent_parameters(tmp_path):
     tests = build_tests(opts)
     base = tests[0].built.params
     assert float(tests[1].built.params.a_half) < 0.8 * float(base.a_half)
-    space = Space.make(base, ("k_x", "k_z"))
+    space = Space.make(base, ("k_x", "k_z"), bounds_of=RRT10_BOUNDS)
     f = jax.jit(make_objective(tests, space, base, "both"))
     assert float(f(space.from_params(base))) < 1e-12
 
@@ -254,7 +257,7 @@ def test_series_pair_coordinates_hold_the_series_stiffness_along_the_ratio():
     """Series coordinates: (ln K, ln r) with K the springs in series; moving r keeps 1/k_z + 1/k_vr."""
     base = tyre("frey_ps2", 5778.0)
     names = ("k_x", "k_z", "c_z", "k_vr", "k_cr")
-    space = Space.make(base, names, series=(("k_z", "k_vr"), ("k_x", "k_cr")))
+    space = Space.make(base, names, bounds_of=RRT10_BOUNDS, series=(("k_z", "k_vr"), ("k_x", "k_cr")))
     u0 = space.from_params(base)
     back = space.values(jnp.asarray(u0))
     for n in names:
@@ -266,9 +269,9 @@ def test_series_pair_coordinates_hold_the_series_stiffness_along_the_ratio():
         assert float(v["k_z"]) / float(v["k_vr"]) != pytest.approx(float(base.k_z) / float(base.k_vr), rel=1e-3)
         assert float(v["c_z"]) == pytest.approx(float(base.c_z), rel=1e-12)  # not in a pair
     with pytest.raises(ValueError, match="c_q is not free"):
-        Space.make(base, names, series=(("k_z", "c_q"),))
+        Space.make(base, names, bounds_of=RRT10_BOUNDS, series=(("k_z", "c_q"),))
     with pytest.raises(ValueError, match="more than one pair"):
-        Space.make(base, names, series=(("k_z", "k_vr"), ("k_vr", "k_x")))
+        Space.make(base, names, bounds_of=RRT10_BOUNDS, series=(("k_z", "k_vr"), ("k_vr", "k_x")))
 
 
 def test_float32_search_ranks_like_float64(measured):

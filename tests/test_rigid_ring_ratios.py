@@ -103,7 +103,7 @@ def test_objective_gradient_in_each_ratio_against_central_differences():
     other = {**ratios, "ellips_shift": 1.6, "ellips_length": 1.2}
     tr = b(apply_ratios(b.params, SCN.load, other))
     test = build_test("wide cams", b, np.asarray(tr.t), np.asarray(tr.Fx), np.asarray(tr.Fz))
-    space = Space.make(b.params, free, dict((n, (lo, hi)) for n, lo, hi in b.model.geometry),
+    space = Space.make(b.params, free, dict((n, (lo, hi)) for n, lo, hi in b.model.geometry), bounds_of=b.model.default_bounds,
                        check=b.model.check_free, ratios=ratios)
     f = jax.jit(make_objective([test], space, b.params, "trace", forward_mode=True))
     u = jnp.asarray(space.from_params(b.params))

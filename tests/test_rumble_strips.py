@@ -360,7 +360,7 @@ def _single_build(case, tmp_path):
                    road_options=(("depth", case.depth), ("width", R.GROOVE_WIDTH), ("period", R.DEFAULT_PERIOD),
                                  ("count", n)))
     b = build(scn)
-    assert b.cfg is RRT10 and b.dt <= 1e-4
+    assert b.model.couplings is RRT10 and b.dt <= 1e-4
     return b, cr
 
 
@@ -374,10 +374,10 @@ def test_batched_simulation_equals_single_runs(study, tmp_path):
     # with the study's step and stages (the most any of its assumption sets needs)
     assert built[0][0].rig == built[1][0].rig
     b0 = built[0][0]
-    run = jax.jit(make_simulator(b0.rig, b0.cfg, b0.scenario.duration, b0.scenario.sample_rate,
+    run = jax.jit(make_simulator(b0.rig, b0.model.couplings, b0.scenario.duration, b0.scenario.sample_rate,
                                  Solver(dt=rr["dt"], stages=rr["stages"]), t_start=b0.t_start))
     for k, (b, cr) in zip(ks, built):
-        az_single = np.asarray(run(b.params, b.qc, b.road).az_axle)
+        az_single = np.asarray(run(b.params, b.extra, b.road).az_axle)
         az_batch = rr["az"][0, k]
         scale = np.max(np.abs(az_single))
         assert scale > 5.0

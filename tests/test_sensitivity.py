@@ -39,13 +39,13 @@ def case():
 @pytest.fixture(scope="module")
 def jac(case):
     b, win, run_f, _ = case
-    return S.feature_jacobian(run_f, b.params, b.qc, b.road, NAMES, win, mode="forward")
+    return S.feature_jacobian(run_f, b.params, b.extra, b.road, NAMES, win, mode="forward")
 
 
 @pytest.fixture(scope="module")
 def pert(case):
     b, win, _, run_r = case
-    return S.perturbation_study(run_r, b.params, b.qc, b.road, NAMES, win)
+    return S.perturbation_study(run_r, b.params, b.extra, b.road, NAMES, win)
 
 
 def _ranking(b, jac, pert):
@@ -67,8 +67,8 @@ def test_dlog_matches_central_differences_all_ten(case, jac):
     rows = np.tile(base, (2 * n + 2, 1))
     rows[:n] += h * np.eye(n)
     rows[n + 1:2 * n + 1] -= h * np.eye(n)
-    plus, ok_p, _ = S.features_at(run_r, b.params, b.qc, b.road, NAMES, win, rows[:n + 1])
-    minus, ok_m, _ = S.features_at(run_r, b.params, b.qc, b.road, NAMES, win, rows[n + 1:])
+    plus, ok_p, _ = S.features_at(run_r, b.params, b.extra, b.road, NAMES, win, rows[:n + 1])
+    minus, ok_m, _ = S.features_at(run_r, b.params, b.extra, b.road, NAMES, win, rows[n + 1:])
     assert ok_p.all() and ok_m.all()
     fd = (plus[:n] - minus[:n]).T / (2 * h)  # (features, params)
     err = np.abs(jac.J - fd)
@@ -86,7 +86,7 @@ def test_perturbation_batch_equals_single_runs(case, jac, pert):
     for i in (NAMES.index("k_z"), NAMES.index("c_theta"), NAMES.index("c_cr")):
         n = NAMES[i]
         p = b.params.replace(**{n: 1.5 * float(getattr(b.params, n))})
-        tr = one(p, b.qc, b.road)
+        tr = one(p, b.extra, b.road)
         vals, _ = exact_features(tr.t, tr.Fx, tr.Fz, win)
         np.testing.assert_allclose(pert.perturbed[i], np.asarray(vals), rtol=1e-10, atol=1e-8)
         np.testing.assert_allclose(pert.relative[i], (np.asarray(vals) - pert.base) / np.abs(pert.base),
@@ -154,8 +154,8 @@ def test_stiff_rotation_makes_theta_rigid(case):
     # the wind-up mode now rings 30x faster: the solve's stages must hold it (RKC2's region is narrow
     # along the imaginary axis)
     run_f, run_r = (S.simulator(b, mode=m, params=p) for m in ("forward", "reverse"))
-    j = S.feature_jacobian(run_f, p, b.qc, b.road, NAMES, win)
-    pt = S.perturbation_study(run_r, p, b.qc, b.road, NAMES, win)
+    j = S.feature_jacobian(run_f, p, b.extra, b.road, NAMES, win)
+    pt = S.perturbation_study(run_r, p, b.extra, b.road, NAMES, win)
     r = S.rank(NAMES, j.J, pt.perturbed - pt.base, S.feature_scales(j.values, j.static, b.scenario.load))
     assert set(r.least(2)) == {"k_theta", "c_theta"}, r.ordered()
     red = S.suggest_reduction(r, RRT10, n_least=2)
@@ -168,8 +168,8 @@ def test_irrelevant_damper_becomes_absent(case):
     """c_theta at 1e-6 of its value has no influence left: first deletion = absent c_theta."""
     b, win, run_f, run_r = case
     p = b.params.replace(c_theta=1e-6 * float(b.params.c_theta))
-    j = S.feature_jacobian(run_f, p, b.qc, b.road, NAMES, win)
-    pt = S.perturbation_study(run_r, p, b.qc, b.road, NAMES, win)
+    j = S.feature_jacobian(run_f, p, b.extra, b.road, NAMES, win)
+    pt = S.perturbation_study(run_r, p, b.extra, b.road, NAMES, win)
     r = S.rank(NAMES, j.J, pt.perturbed - pt.base, S.feature_scales(j.values, j.static, b.scenario.load))
     assert r.least(1) == ("c_theta",)
     red = S.suggest_reduction(r, RRT10, n_least=1)

@@ -104,7 +104,7 @@ def _jacobian_check(b) -> dict:
         pr = Profile(prof.x0, prof.dx, s * z0, prof.x_ref)
         t = area_contact(pr, R, a, eps, max_half_window=K, height_range=1.01 * hr)
         eff = EffectiveRoad(x0=prof.x0, dx=prof.dx, w=t.w, tan_beta=t.tan_beta, dwdx=t.dwdx, x_ref=prof.x_ref)
-        return b.run(p, b.qc, eff).Fz.max()
+        return b.solver.run(p, b.extra, eff).Fz.max()
 
     theta0 = jnp.array([R0, SMOOTHING, 1.0])
     t0 = time.perf_counter()
@@ -124,7 +124,7 @@ def _jacobian_check(b) -> dict:
                      "rel_diff_h": abs(cds[0] - ad) / max(abs(ad), 1e-12),
                      "rel_diff_h10": abs(cds[1] - ad) / max(abs(ad), 1e-12)})
     return {"case": "cleat 10 km/h, contact area", "peak_Fz_N": float(value), "rows": rows,
-            "autodiff_s": t_ad, "mode": "reverse (jax.value_and_grad through area_contact and b.run)"}
+            "autodiff_s": t_ad, "mode": "reverse (jax.value_and_grad through area_contact and b.solver.run)"}
 
 
 def compute() -> dict:

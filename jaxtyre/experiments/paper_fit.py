@@ -283,7 +283,7 @@ def _evaluate_one(model: str, r: dict, fitted_file: str) -> dict:
     b0 = build(scn)
     scn_fit = dataclasses.replace(scn, params_file=fitted_file)
     b = build(scn_fit)
-    dt = check_step(scn_fit, b.params, b.cfg)  # the fitted tyre may be stiffer than the start
+    dt = check_step(scn_fit, b.params, b.model.couplings)  # the fitted tyre may be stiffer than the start
     if dt < b.dt * (1 - 1e-12):
         b = build(dataclasses.replace(scn_fit, dt=dt))
     test = build_test(r["file"], b, t, data["Fx_N"], data["Fz_N"])

@@ -185,10 +185,10 @@ def simulate_rigid(s: Settings, obstacle: str, model: str, couplings: Optional[d
 def _simulate_built(s: Settings, scn: Scenario, couplings: Optional[dict]) -> tuple[dict, dict]:
     b = build(scn)
     p = b.params if couplings is None else b.params.replace(**couplings)
-    dt = check_step(scn, p, b.cfg)
+    dt = check_step(scn, p, b.model.couplings)
     if dt < b.dt * (1 - 1e-12):
         b = build(dataclasses.replace(scn, dt=dt))
-    tr = b.run(p, b.qc, b.road)
+    tr = b.solver.run(p, b.extra, b.road)
     cols = trace_columns(tr, "quarter-car")
     t0, _ = impact_interval(b.road, b.rig.x_start, b.rig.speed, s.duration)
     return cols, {"ok": bool(tr.ok), "dt_s": b.dt, "event_start_s": t0}

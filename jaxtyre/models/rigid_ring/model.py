@@ -32,10 +32,31 @@ from .equations import Couplings
 from .area_contact import check_contact
 from .geometry import check_bounds, effective_road, make_window
 
-#: Parameters a fit may not move: the cams and the contact half length shape the effective
-#: road, which is built once per test (see `identify.BUILD_TIME_NAMES`); `mu` is fitted
-#: nowhere in log space from 0.
+#: Parameters used only when a test is built (the effective road's cams; the contact half
+#: length the tyre derivation already used): a member's value of them would have no effect,
+#: unless the cams are rebuilt inside the solve (`fit_geometry`).
+BUILD_TIME_NAMES = ("a_e", "b_e", "c_e", "l_s", "a_half")
+#: Parameters a fit may not move: the build-time ones, and `mu` (fitted nowhere in log space from 0).
 NOT_FITTABLE = CAM_NAMES + ("a_half", "mu")
+
+
+def check_free(names) -> tuple[str, ...]:
+    """The rigid ring's free names with its own rules and messages (no cam rebuilt in the solve)."""
+    names = tuple(names)
+    for n in names:
+        if n not in PARAM_NAMES:
+            raise ValueError(f"--free {n!r} is not a tyre parameter (known: {', '.join(PARAM_NAMES)})")
+        if n == "mu":
+            raise ValueError("--free mu: mu may not be fitted in log space from 0; fix it in --params")
+        if n in BUILD_TIME_NAMES:
+            raise ValueError(f"--free {n}: the enveloping cams and the contact half length shape the effective "
+                             f"road, which is built once per test, so fitting {n} would change nothing; "
+                             f"set it in --params")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--free {','.join(names)}: a name is given twice")
+    if not names:
+        raise ValueError("--free: at least one parameter is needed")
+    return names
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -270,6 +291,54 @@ class RigidRingModel(AbstractTyreModel):
 
         removed = set(self.couplings.removed)
         return tuple(n for n in COUPLING_NAMES if n not in removed)
+
+    def fit_names(self, names) -> tuple[str, ...]:
+        """`names` without the couplings this variant removes (RRT8: k_theta, c_theta; RRT7 more)."""
+        removed = set(self.couplings.removed)
+        return tuple(n for n in names if n not in removed)
+
+    def check_free(self, names) -> tuple[str, ...]:
+        """The rigid ring's rules (`check_free` above) unless cams are rebuilt in the solve; then
+        every name `param_names` lists (the cams and ratios among them)."""
+        return super().check_free(names) if self.geometry else check_free(names)
+
+    def default_bounds(self, name: str, value: float) -> tuple[float, float]:
+        """The seed paper's bounds for the couplings (k 1 .. 1e8, c 1 .. 1e4); a factor 3 either side
+        for anything else."""
+        from .params import COUPLING_NAMES
+
+        if name.startswith("k_") and name in COUPLING_NAMES:
+            return 1.0, 1.0e8
+        if name.startswith("c_") and name in COUPLING_NAMES:
+            return 1.0, 1.0e4
+        return value / 3.0, value * 3.0
+
+    def fit_geometry(self, scn, free, bounds: dict | None = None) -> dict | None:
+        """{cam name: (lower, upper)} of the free cams of `scn`'s tyre at its load (None: no cam is
+        free): the four cam parameters or the six MF-Swift ratios, their bounds from `bounds` or
+        around the tyre's own values (`geometry.default_bounds`, `ratios.default_bounds`)."""
+        from .geometry import GEOMETRY_NAMES
+        from .geometry import default_bounds as cam_bounds
+        from .load import load_tyre
+        from .ratios import RATIO_NAMES, tyre_ratios
+        from .ratios import default_bounds as ratio_bounds
+
+        cams = [n for n in free if n in GEOMETRY_NAMES + RATIO_NAMES]
+        if not cams:
+            return None
+        p, _ = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
+        ratios = tyre_ratios(scn, p) if set(cams) & set(RATIO_NAMES) else {}
+        given = bounds or {}
+        return {n: given.get(n) or (ratio_bounds(n, ratios[n]) if n in ratios else cam_bounds(n, p)) for n in cams}
+
+    def free_geometry(self) -> dict:
+        return {n: (lo, hi) for n, lo, hi in self.geometry}
+
+    def geometry_ratios(self, scn, params, geometry: dict) -> dict | None:
+        """The six MF-Swift ratios of the scenario's tyre when any of `geometry` is one (`ratios.tyre_ratios`)."""
+        from .ratios import RATIO_NAMES, tyre_ratios
+
+        return tyre_ratios(scn, params) if set(geometry) & set(RATIO_NAMES) else None
 
 
 def _busy_range(roads, pad: int = 2) -> tuple[int, int]:

@@ -138,8 +138,9 @@ def check_step(scn: "Scenario", p: TyreParams, cfg: Couplings) -> float:
     """The scenario's integration step (s), checked against the output sampling and the tyre's fastest mode.
 
     Accuracy bounds the step (`Solver().dt`, 1e-4 s, unless `--dt`); without `--dt` it is the
-    cheapest RKC2 step of at most that which divides the output interval and holds the tyre's
-    spectrum (`cheapest_step`), its stages from the same rule (`step_stages`).
+    cheapest RKC2 step of at most that and at most one output interval which divides the output
+    interval and holds the tyre's spectrum (`cheapest_step`), its stages from the same rule
+    (`step_stages`).
     """
     return step_stages(scn, p, cfg)[0]
 
@@ -148,10 +149,12 @@ def step_stages(scn: "Scenario", p: TyreParams, cfg: Couplings) -> tuple[float, 
     """`(dt, stages)`: the checked step (s), rounded down to divide the output interval, and RKC2's
     stages for it (`rkc_stages`)."""
     explicit = scn.dt is not None
-    dt = _positive("dt", scn.dt) if explicit else Solver().dt
-    what = f"dt = {dt:g} s" + ("" if explicit else " (the default)")
+    dt = _positive("dt", scn.dt) if explicit else None
     check_samples(scn)
     interval = 1.0 / scn.sample_rate
+    if not explicit:  # the accuracy bound (`Solver().dt`, 1e-4 s), or one output interval where that is shorter:
+        dt = min(Solver().dt, interval)  # a default is never an error (at 2000 Hz: 1e-4 s, as it always was)
+    what = f"dt = {dt:g} s" + ("" if explicit else " (the default)")
     if dt > (1.0 + 1e-9) * interval:
         raise ValueError(f"{what} must be <= 1 / --sample-rate = {interval:g} s "
                          f"(at least one step per output sample)")

@@ -824,6 +824,31 @@ def _reference_loads() -> dict:
     }
 
 
+#: N: frey_ps2's nominal load (Frey's cleat test), and the load of a tyre that states none (a
+#: parameter TOML file). Not `REFERENCE_LOADS["frey_ps2"]` (589 kg x g = 5778.09 N): the
+#: command line's default has always been 5778 N.
+DEFAULT_LOAD = 5778.0
+
+
+def nominal_load(name_or_file) -> float:
+    """The static vertical wheel load (N) a test of the tyre `name_or_file` takes when none is given.
+
+    frey_ps2: `DEFAULT_LOAD` (5778 N); tno_205_60r15: its FNOMIN (4000 N); van_225_70r15c:
+    its reference load (`REFERENCE_LOADS`, half the front axle load, 5616.225 N); an MF-Swift
+    property file (.tir): its [VERTICAL] FNOMIN; anything else (a parameter TOML file, which
+    states no load): `DEFAULT_LOAD`.
+    """
+    from ...io.tir import is_tir
+
+    if name_or_file == "frey_ps2":
+        return DEFAULT_LOAD
+    if name_or_file in _BUILDERS:
+        return float(_lazy("REFERENCE_LOADS")[name_or_file])
+    if is_tir(name_or_file) and os.path.isfile(name_or_file):
+        return float(rigid_ring_facts(read_tir(name_or_file), fields=("FNOMIN",))["FNOMIN"])
+    return DEFAULT_LOAD
+
+
 def _check_name(name: str) -> None:
     if name not in _BUILDERS:
         raise ValueError(f"unknown tyre {name!r}: choose one of {', '.join(TYRE_NAMES)}")
