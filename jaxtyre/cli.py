@@ -227,8 +227,10 @@ def _with_load_source(d: dict, a) -> dict:
 
 # ----------------------------------------------------------------------------- commands
 
-def _solver_text(solver: dict) -> str:
-    """`summary["solver"]` in words: "RKC2 (3 stages), fixed step 0.0001 s"."""
+def _solver_text(solver) -> str | None:
+    """`summary["solver"]` in words: "RKC2 (3 stages), fixed step 0.0001 s" (None: the model gives none)."""
+    if not isinstance(solver, dict) or "dt_s" not in solver:
+        return None
     method = solver.get("method", solver.get("kind", "?"))
     if "stages" in solver:
         method = f"{method} ({solver['stages']} stages)"
@@ -256,7 +258,7 @@ def cmd_simulate(a) -> int:
     scn = _scenario(a)
     cols, summary, b = simulate(scn)
     summary = _with_load_source(summary, a)
-    failure = describe_failure(cols["t_s"], cols["Fx_N"], cols["Fz_N"], summary["ok"], _solver_text(summary["solver"]))
+    failure = describe_failure(cols["t_s"], cols["Fx_N"], cols["Fz_N"], summary["ok"], _solver_text(summary.get("solver")))
     names = ("trace.csv", "trace.tdx", "trace.png", "belt.png", "summary.json")
     out = _prepare_out(a.out, names)
     if failure is not None:
@@ -314,11 +316,12 @@ def cmd_modes(a) -> int:
     result["wall_s"] = time.perf_counter() - t0
     write_json(os.path.join(out, "modes.json"), result)
     print(_load_line(a))
+    width = max([32] + [len(m["name"]) for cond in ("unloaded", "loaded") for m in result[cond]])
     for cond in ("unloaded", "loaded"):
         print(f"{cond} ({'clamped rim, no road' if cond == 'unloaded' else f'fixed axle at {a.load:g} N'}):")
-        print(f"  {'mode':32s} {'f_n [Hz]':>9s} {'zeta':>7s}")
+        print(f"  {'mode':{width}s} {'f_n [Hz]':>9s} {'zeta':>7s}")
         for m in result[cond]:
-            print(f"  {m['name']:32s} {m['frequency_hz']:9.2f} {m['damping_ratio']:7.3f}")
+            print(f"  {m['name']:{width}s} {m['frequency_hz']:9.2f} {m['damping_ratio']:7.3f}")
     return 0
 
 

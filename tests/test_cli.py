@@ -19,6 +19,7 @@ import jax
 import numpy as np
 import pytest
 
+from jaxtyre.models.rigid_ring.modes import ROTATION_COUNTER_PHASE, ROTATION_IN_PHASE, ROTATION_ONE_BODY
 from jaxtyre.models.rigid_ring.simulate import DEFAULT_DT
 
 # Start JAX's backend now, outside any captured stream: a backend's one-time start-up
@@ -180,7 +181,7 @@ def test_models_differ_where_they_should(tmp_path_factory):
       (measured 75.6 vs 88.0 1/s at 71.2 Hz, 0.859 of it).
     - Fx of RRT10 carries the belt wind-up mode (modes: damped 57.91 Hz, 77.7 1/s; measured
       57.93 Hz, 77.9 1/s, 7.8 N); RRT8 and RRT7 (rotation rigid) have no pole of a real share
-      between 45 and 75 Hz (theirs: rim rotation 29.9 Hz, 57 N; fore-aft 97.5 Hz).
+      between 45 and 75 Hz (theirs: rim and ring rotation as one body 29.9 Hz, 57 N; fore-aft 97.5 Hz).
     Tolerances: the pencil on noise-free traces matches the eigenvalues to < 1 % (measured);
     asserted at 3 % on frequency and 5 % on decay rate.
     """
@@ -216,13 +217,13 @@ def test_models_differ_where_they_should(tmp_path_factory):
     assert sigma["rrt7"] < 0.95 * sigma["rrt10"], sigma  # c_z absent: slower decay (measured 0.885)
     assert sigma["rrt7"] < 0.95 * sigma["rrt8"], sigma
 
-    # the wind-up mode: in RRT10's Fx, absent from the rigid-rotation models
-    f_w, s_w = damped(predicted["rrt10"]["belt windup (ring rotation)"])
+    # the wind-up mode (rim and ring counter-phase): in RRT10's Fx, absent from the rigid-rotation models
+    f_w, s_w = damped(predicted["rrt10"][ROTATION_COUNTER_PHASE])
     near = [p for p in poles["rrt10"]["Fx"] if abs(p[0] / f_w - 1) < 0.03]
     assert len(near) == 1 and near[0][1] == pytest.approx(s_w, rel=0.05), (poles["rrt10"]["Fx"], f_w, s_w)
     assert near[0][2] > 1.0  # N: a real share of the ringing (measured 8 N beside 71 N of rim rotation)
     for m in ("rrt8", "rrt7"):
-        assert "belt windup (ring rotation)" not in predicted[m]
+        assert ROTATION_COUNTER_PHASE not in predicted[m] and ROTATION_ONE_BODY in predicted[m]
         # no pole of a real share there: the pencil also returns sub-newton components (0.01-0.02 N,
         # decay 41 1/s, at 52 Hz in RRT10 and 60 Hz in RRT8 and RRT7 alike: not the wind-up)
         assert not [p for p in poles[m]["Fx"] if 45.0 < p[0] < 75.0 and p[2] > 1.0], (m, poles[m]["Fx"])
@@ -423,6 +424,20 @@ BAD = [
     ("nan-sample-rate", ("simulate", "--sample-rate", "nan"), ["--sample-rate", "nan"]),
     ("unknown-option", S + ("--bogus", 1), ["--bogus"]),
     ("tyre-light-for-quarter-car", S + ("--rig", "quarter-car", "--load", 100), ["100", "m_body"]),
+    # a value that looks like a file (an extension, a path separator) and is not there: "no such file"
+    ("road-file-missing", S + ("--road", "nofile.csv"), ["--road 'nofile.csv': no such file"]),
+    ("road-crg-missing", S + ("--road", "nofile.crg"), ["--road 'nofile.crg': no such file"]),
+    ("road-path-missing", S + ("--road", "{d}/roads/profile"), ["--road '", "roads/profile': no such file"]),
+    ("tyre-tir-missing", S + ("--tyre", "nofile.tir"), ["--tyre 'nofile.tir': no such file"]),
+    ("tyre-toml-missing", S + ("--tyre", "{d}/nofile.toml"), ["--tyre '", "nofile.toml': no such file"]),
+    ("params-file-missing", S + ("--params", "nofile.toml"), ["--params 'nofile.toml': no such file"]),
+    ("modes-tyre-missing", ("modes", "--tyre", "nofile.tir"), ["jaxtyre modes", "--tyre 'nofile.tir': no such file"]),
+    ("sensitivity-road-missing", ("sensitivity", "--road", "nofile.rdf"),
+     ["jaxtyre sensitivity", "--road 'nofile.rdf': no such file"]),
+    ("fit-measured-missing", ("fit", "--measured", "nofile.csv@speed=20"),
+     ["jaxtyre fit", "--measured 'nofile.csv': no such file"]),
+    ("fit-bounds-missing", ("fit", "--measured", "{d}/good.csv", "--bounds", "nofile.toml"),
+     ["jaxtyre fit", "--bounds 'nofile.toml': no such file"]),
 ]
 
 
@@ -525,3 +540,143 @@ def test_console_script_exit_status(tmp_path):
     assert "--speed" in r.stderr and "-1" in r.stderr
     assert "Traceback" not in r.stderr
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------
+# a newcomer's first ten minutes: help texts, defaults, labels, messages
+# --------------------------------------------------------------------------
+
+
+def _help(*command) -> str:
+    """`jaxtyre [COMMAND] --help`'s text, its whitespace folded (argparse wraps to the terminal)."""
+    rc, stdout, stderr = cli(*command, "--help")
+    assert rc == 0, stderr
+    return " ".join(stdout.split())
+
+
+@pytest.mark.parametrize("command", [(), ("simulate",), ("modes",), ("fit",), ("sensitivity",), ("experiment",)],
+                         ids=["jaxtyre", "simulate", "modes", "fit", "sensitivity", "experiment"])
+def test_help_prints_its_text_not_a_format(command):
+    """argparse %-formats help strings: a bare % once printed argparse's own dict into the top-level help."""
+    text = _help(*command)
+    assert "option_strings" not in text and "%(" not in text
+    if not command:
+        assert "+50 % study" in text
+
+
+def test_each_command_offers_only_its_options():
+    """--validate and --measured are fit's; --segments, --blocks the flexring's (sensitivity is the rigid ring's)."""
+    sens, fit, sim, modes = _help("sensitivity"), _help("fit"), _help("simulate"), _help("modes")
+    for flag in ("--validate", "--measured", "--segments", "--blocks", "--tydex", "--population"):
+        assert flag not in sens, flag
+    for flag in ("--validate", "--measured", "--bounds", "--population", "--segments"):
+        assert flag in fit, flag
+    assert "--validate" not in sim and "--segments" in sim and "--tydex" in sim
+    assert "--road" not in modes and "--load" in modes
+    # the default step, said once: help and README agree
+    assert "at most 1e-4 s and at most one output interval" in sim
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    assert "at most 1e-4 s and at most one output interval" in " ".join(readme.split())
+    rc, _, stderr = cli("sensitivity", "--validate", "x.csv")
+    assert rc == 2 and "--validate" in stderr
+
+
+def test_nominal_load_of_each_tyre(tmp_path):
+    from jaxtyre.models.rigid_ring.tyres import TNO_TIR, nominal_load
+
+    assert nominal_load("frey_ps2") == 5778.0  # the default it always was (REFERENCE_LOADS has 5778.09)
+    assert nominal_load("tno_205_60r15") == 4000.0  # FNOMIN
+    assert nominal_load("van_225_70r15c") == pytest.approx(5616.225)
+    assert nominal_load(TNO_TIR) == 4000.0  # a .tir: its [VERTICAL] FNOMIN
+    text = Path(TNO_TIR).read_text().replace("FNOMIN                   = 4000", "FNOMIN = 3500")
+    assert "FNOMIN = 3500" in text
+    (tmp_path / "light.tir").write_text(text)
+    assert nominal_load(str(tmp_path / "light.tir")) == 3500.0
+    (tmp_path / "tyre.toml").write_text("k_x = 1.0\n")
+    assert nominal_load(str(tmp_path / "tyre.toml")) == 5778.0  # a parameter file states no load
+
+
+@pytest.fixture(scope="module")
+def tno_modes_default(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tno_modes") / "out"
+    rc, stdout, stderr = cli("modes", "--tyre", "tno_205_60r15", "--out", out)
+    assert rc == 0, stderr
+    return read_json(out / "modes.json"), stdout
+
+
+def test_modes_default_load_is_the_tyres_nominal(tno_modes_default, tmp_path):
+    result, stdout = tno_modes_default
+    assert result["load_N"] == 4000.0 and result["load_source"] == "default: tyre nominal"
+    assert "load: 4000 N (the tyre's nominal load, FNOMIN)" in stdout.splitlines()
+    assert "fixed axle at 4000 N" in stdout and "5778" not in stdout
+    rc, stdout, stderr = cli("modes", "--tyre", "tno_205_60r15", "--load", 5000, "--out", tmp_path / "out")
+    assert rc == 0, stderr
+    result = read_json(tmp_path / "out" / "modes.json")
+    assert result["load_N"] == 5000.0 and result["load_source"] == "--load"
+    assert "load: 5000 N (--load)" in stdout.splitlines() and "fixed axle at 5000 N" in stdout
+
+
+@pytest.mark.parametrize("model", ["rrt10", "rrt8", "rrt7"])
+@pytest.mark.parametrize("name", ["frey_ps2", "tno_205_60r15", "van_225_70r15c"])
+def test_mode_labels_are_unique(name, model):
+    from jaxtyre.models.rigid_ring.equations import MODELS
+    from jaxtyre.models.rigid_ring.modes import modes
+    from jaxtyre.models.rigid_ring.tyres import nominal_load, tyre
+
+    load = nominal_load(name)
+    for cond in ("unloaded", "loaded"):
+        names = [m["name"] for m in modes(tyre(name, load), MODELS[model], cond, load)]
+        assert len(set(names)) == len(names), (cond, names)
+        assert not any("#" in n for n in names), names  # unique by what moves, not by a counter
+    loaded = [m["name"] for m in modes(tyre(name, load), MODELS[model], "loaded", load)]
+    if model == "rrt10":  # rim and ring free to turn against each other: the pair, in phase below
+        assert loaded.index(ROTATION_IN_PHASE) < loaded.index(ROTATION_COUNTER_PHASE)
+    else:  # rotation rigid: one rotation mode
+        assert ROTATION_ONE_BODY in loaded and ROTATION_IN_PHASE not in loaded
+
+
+def test_tno_loaded_rotation_pair_in_phase_below_counter_phase(tno_modes_default):
+    """The tno tyre's two loaded rotation modes (once both "belt windup (ring rotation)") are named
+    by how the rim and the ring turn. Checked from the eigenvectors of the undamped linearisation:
+    the lower (41.04 Hz) has the rim's and the ring's angular velocities in the same sense, the
+    upper (132.99 Hz) in opposite senses, as for two inertias on springs."""
+    from jaxtyre.models.rigid_ring.equations import MODELS
+    from jaxtyre.models.rigid_ring.modes import DAMPERS, linearise
+    from jaxtyre.models.rigid_ring.tyres import tyre
+
+    result, stdout = tno_modes_default
+    by = {m["name"]: m for m in result["loaded"]}
+    lower, upper = by[ROTATION_IN_PHASE], by[ROTATION_COUNTER_PHASE]
+    assert lower["frequency_hz"] == pytest.approx(41.04, abs=0.01)
+    assert upper["frequency_hz"] == pytest.approx(132.99, abs=0.01)
+    for m in (lower, upper):  # both rotations carry a real share: either name alone would mislead
+        assert m["energy_share"]["rim rotation"] > 0.3 and m["energy_share"]["belt windup (ring rotation)"] > 0.3
+    assert [line.split()[-2] for line in stdout.splitlines() if line.strip().startswith("rim and ring")] \
+        == ["41.04", "132.99"]
+
+    p = tyre("tno_205_60r15", 4000.0)
+    a0, names = linearise(p.replace(**{n: 0.0 for n in DAMPERS}), MODELS["rrt10"], "loaded", 4000.0)
+    lam, vec = np.linalg.eig(a0)
+    for m, sense in ((lower, 1.0), (upper, -1.0)):
+        k = int(np.argmin(np.abs(lam - 2j * np.pi * m["frequency_hz"])))
+        v = vec[:, k]
+        ratio = v[names.index("w_r")] / v[names.index("w_b")]  # rim / ring angular velocity
+        assert abs(ratio.imag) < 1e-6 * abs(ratio)  # undamped: a real ratio
+        assert np.sign(ratio.real) == sense, (m, ratio)
+
+
+def test_sample_rate_above_the_default_step(tmp_path):
+    """At 20 kHz the output interval (5e-5 s) is shorter than the accuracy bound (1e-4 s): the default
+    step is at most one interval (a default is never an error); an explicit --dt keeps its check."""
+    out = tmp_path / "out"
+    header, cols, s = simulate_ok(out, "--sample-rate", 20000, "--duration", 0.05, "--road", "flat")
+    t = cols["t_s"]
+    assert len(t) == 1001 and t[-1] == pytest.approx(0.05)
+    assert np.allclose(np.diff(t), 1 / 20000.0)
+    assert s["sample_rate_hz"] == 20000.0
+    assert s["solver"]["dt_s"] <= 1 / 20000.0 * (1 + 1e-12)
+    assert s["load_N"] == 5778.0 and s["load_source"] == "default: tyre nominal"
+    rc, stdout, stderr = cli("simulate", "--sample-rate", 20000, "--duration", 0.05, "--dt", 1e-4,
+                             "--out", tmp_path / "explicit")
+    assert_one_error_line(rc, stdout, stderr, ["--dt = 0.0001 s", "1 / --sample-rate"])
+    assert "(the default)" not in stderr

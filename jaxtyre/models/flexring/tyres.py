@@ -22,7 +22,7 @@ continuum properties, so other segment counts use the same values.
 
 An MF-Swift property file (`name` a path ending in .tir, `io.tir`) is a tyre here too: its rigid
 ring at its FNOMIN, its INFLPRES (else NOMPRES), the tread of tno_205_60r15 with its WIDTH
-(`tyres._tno_tread`); a file with the built-in's facts takes the built-in's stored calibration,
+(`tyres.tno_tread`); a file with the built-in's facts takes the built-in's stored calibration,
 another file is calibrated when first built (about half a minute on 2 cores; once per process).
 """
 
@@ -65,14 +65,14 @@ def inflation(name: str) -> tuple[float, TreadFacts]:
 def _tir_inflation(path) -> tuple[float, TreadFacts]:
     from ...io.tir import read_tir
     from ..rigid_ring.tir import tno_facts
-    from ..rigid_ring.tyres import _tno_tread
+    from ..rigid_ring.tyres import tno_tread
 
     t = read_tir(path)
     key = "INFLPRES" if t.has("OPERATING_CONDITIONS", "INFLPRES") else "NOMPRES"
     p = t.number("OPERATING_CONDITIONS", key)
     if not p > 0:
         raise t.error(t.entry("OPERATING_CONDITIONS", key).line, f"{key} = {p:g} Pa must be > 0")
-    return p, _tno_tread(tno_facts(path))
+    return p, tno_tread(tno_facts(path))
 
 
 def _reference(name: str) -> tuple:

@@ -17,7 +17,14 @@ Two conditions:
 - `loaded`: the fixed-axle rig at the static load on a flat road, rim free to spin.
 
 A mode is named after the motion that carries most of its kinetic energy
-($\tfrac12 m |v|^2$ per coordinate, from the eigenvector's velocity components).
+($\tfrac12 m |v|^2$ per coordinate, from the eigenvector's velocity components). A rotation
+mode in which both the rim and the ring turn (each at least `ROTATION_SHARE` of the energy:
+the loaded condition, rim free) is named by how they turn, from the eigenvector's rim and ring
+angular velocities: `ROTATION_IN_PHASE` (the same sense; the lower of the pair: the wheel
+turning against the road), `ROTATION_COUNTER_PHASE` (opposite senses: the ring winding up
+against the rim) or, with the rotation rigid (RRT8, RRT7), `ROTATION_ONE_BODY`. The labels
+of a condition are unique: a name left twice (no built-in tyre has one) gets ` #2`, ` #3`
+by frequency. `energy_share` keeps the carriers' names.
 """
 
 from __future__ import annotations
@@ -99,6 +106,27 @@ DAMPERS = ("c_x", "c_z", "c_theta", "c_vr", "c_cr", "c_contact")
 DEGENERATE_RTOL = 1e-6
 #: Energy shares closer than this are a tie, broken by the order of `_CARRIERS`.
 _SHARE_TIE = 1e-9
+
+#: A rotation mode's labels when the rim and the ring both turn (see the module docstring).
+ROTATION_IN_PHASE = "rim and ring rotation, in phase"
+ROTATION_COUNTER_PHASE = "rim and ring rotation, counter-phase (windup)"
+ROTATION_ONE_BODY = "rim and ring rotation, one body"
+#: The least energy share of each of the rim and the ring for a mode to be named by both.
+ROTATION_SHARE = 0.05
+
+
+def _label(share: dict, vj: np.ndarray, names, cfg: Couplings) -> str:
+    """The name of a mode: its dominant carrier, or how the rim and the ring turn (module docstring)."""
+    carrier = next(iter(share))
+    rim, ring = _CARRIERS["w_r"][0], _CARRIERS["w_b"][0]
+    if carrier not in (rim, ring) or "w_r" not in names or "w_b" not in names:
+        return carrier
+    if min(share.get(rim, 0.0), share.get(ring, 0.0)) < ROTATION_SHARE:
+        return carrier
+    if ROTATION in cfg.rigid:
+        return ROTATION_ONE_BODY
+    c = vj[names.index("w_r")] * np.conj(vj[names.index("w_b")])  # undamped: a real ratio, phase 0 or 180 deg
+    return ROTATION_IN_PHASE if c.real > 0 else ROTATION_COUNTER_PHASE
 
 
 def _energy_forms(names, p):
@@ -195,13 +223,18 @@ def modes(p: TyreParams, cfg: Couplings, condition: str, load: float = 0.0) -> l
             energy = {lbl: float(np.sum(d * np.abs(vj) ** 2)) for lbl, d in forms.items()}
             total = sum(energy.values()) or 1.0
             share = {lbl: e / total for lbl, e in sorted(energy.items(), key=lambda kv: (-kv[1], order[kv[0]]))}
-            out.append({
-                "name": next(iter(share)),
+            out.append(({
+                "name": _label(share, vj, names, cfg),
                 "frequency_hz": wn / (2 * np.pi),
                 "damping_ratio": float(-d_lam[j].real / wn),
                 "energy_share": {lbl: round(s, 4) for lbl, s in share.items() if s > 1e-4},
-            })
-    out.sort(key=lambda m: (m["frequency_hz"], order[m["name"]]))
+            }, order[next(iter(share))]))
+    out = [m for m, _ in sorted(out, key=lambda mc: (mc[0]["frequency_hz"], mc[1]))]
+    count: dict = {}
+    for m in out:  # unique names: a name left twice gets " #2", " #3" (module docstring)
+        count[m["name"]] = count.get(m["name"], 0) + 1
+        if count[m["name"]] > 1:
+            m["name"] = f"{m['name']} #{count[m['name']]}"
     return out
 
 

@@ -569,7 +569,7 @@ def _frey(load: float) -> dict[str, float]:
     return d
 
 
-def _tno_tread(T: TnoFacts) -> TreadFacts:
+def tno_tread(T: TnoFacts) -> TreadFacts:
     """The tread of a property file's tyre: tno_205_60r15's choices (`TREADS`), its own WIDTH."""
     return dataclasses.replace(_lazy("TREADS")["tno_205_60r15"], width=T.WIDTH * TREAD_OVER_SECTION_WIDTH)
 
@@ -612,7 +612,7 @@ def _tno_stiffnesses(T: TnoFacts | None = None) -> dict[str, float]:
     """
     T = _lazy("TNO") if T is None else T
     b = _tno_belt(T.FNOMIN, T)
-    k_c = contact_penalty(_tno_tread(T), b["a_half"], b["m_tread"])["k_contact"]
+    k_c = contact_penalty(tno_tread(T), b["a_half"], b["m_tread"])["k_contact"]
     k_z, k_vr = solve_vertical_split(T.VERTICAL_STIFFNESS, T.FREQ_LONG, b["m_ring"], b["m_tread"], k_c)
     # the moment arm is the ring's loaded radius r_free - e (models.rigid_ring), e = (F_z + m_ring g) / k_vr:
     # the free belt modes as `modes` "unloaded" computes them (its reference state carries
@@ -675,7 +675,7 @@ def _tno(load: float, T: TnoFacts | None = None) -> dict[str, float]:
         mu=T.PDX1,
     )
     d.update(ellipse_cams(d["r_free"], d["a_half"], T))
-    d.update(contact_penalty(_tno_tread(T), d["a_half"], d["m_tread"]))
+    d.update(contact_penalty(tno_tread(T), d["a_half"], d["m_tread"]))
     return d
 
 
