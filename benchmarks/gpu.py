@@ -19,7 +19,7 @@ frey_ps2, default cleat, 10 km/h, 5778 N, 0.5 s, 2 kHz; `--duration` shortens it
    the population) and stops when that overruns its share of the budget; a
    RESOURCE_EXHAUSTED (out of device memory) is recorded and ends the sweep.
 2. **one identification** (a worker process with its own timeout): draw 1 of
-   `experiments/recovery.py` (`make_draw(1, ..., sigma 0.3, the ten couplings)`, the trace
+   `scripts/recovery.py` (`make_draw(1, ..., sigma 0.3, the ten couplings)`, the trace
    loss, std0 0.05, refinement 30 steps with patience 10, seed 1) through
    `jaxtyre.fit.run_fit`, population `--fit-population` (4096) x `--fit-generations` (40).
    Reports the fit's wall time (compilation included: a fresh process), the losses, the
@@ -222,7 +222,7 @@ def worker_sweep(a):
 
 
 def worker_fit(a):
-    """Draw 1 of experiments/recovery.py through jaxtyre.fit.run_fit (compilation included)."""
+    """Draw 1 of scripts/recovery.py through jaxtyre.fit.run_fit (compilation included)."""
     t_proc = time.perf_counter()
     import jax
 

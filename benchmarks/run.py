@@ -45,7 +45,7 @@ fixed-axle cleat test (`Scenario()` defaults: RRT10, frey_ps2, default cleat, 10
 - **same path, elsewhere**: the headline re-measured in `--spread-runs` fresh processes
   (population <= 1024; one XLA CPU device is not a steady figure, see the README), and with
   one XLA device per core in a subprocess (`all_cores`; `--skip-all-cores`).
-- **fit** (`fit_wall_s`, `fit_peak_rss_mb`): draw 1 of `experiments/recovery.py`
+- **fit** (`fit_wall_s`, `fit_peak_rss_mb`): draw 1 of `scripts/recovery.py`
   (population 256 x 40 generations + 100 refinement steps, `jaxtyre.fit.run_fit`) in a
   fresh subprocess, so compilation is included; peak RSS (VmHWM of the worker).
 - **CLI cache**: `jaxtyre simulate` twice with `JAXTYRE_CACHE_DIR` a fresh temp folder.
@@ -613,7 +613,7 @@ def worker_profile(a):
 
 
 def worker_fit(a):
-    """Draw 1 of experiments/recovery.py: population 256 x 40 generations + 100 refinement steps."""
+    """Draw 1 of scripts/recovery.py: population 256 x 40 generations + 100 refinement steps."""
     t_proc = time.perf_counter()
     import jax
 
@@ -629,7 +629,7 @@ def worker_fit(a):
         t_d = time.perf_counter()
         from jaxtyre.models.rigid_ring.params import COUPLING_NAMES
 
-        _, meas, *_ = make_draw(1, tmp, 0.3, COUPLING_NAMES)  # as experiments/recovery.py draws 1
+        _, meas, *_ = make_draw(1, tmp, 0.3, COUPLING_NAMES)  # as scripts/recovery.py draws 1
         t_draw = time.perf_counter() - t_d
         t0 = time.perf_counter()
         r = run_fit(FitOptions(measured=(meas,), scenario=Scenario(), population=a.fit_population,

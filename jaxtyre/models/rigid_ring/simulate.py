@@ -5,7 +5,7 @@ fixes everything static (rig, model configuration, duration, sampling, solver)
 and returns a pure function `run(p, qc, road) -> Trace` that can be `jax.jit`-ed,
 `jax.vmap`-ed over a population of parameter sets and differentiated.
 
-Solver choice (measured: `experiments/step_methods.py`, docs/results/step_methods.md): a
+Solver choice (measured: `scripts/step_methods.py`, docs/results/step_methods.md): a
 fixed step of RKC2, the second-order Runge-Kutta-Chebyshev method (`jaxtyre.models.rigid_ring.rkc`): the
 cheapest step of at most `dt = 1e-4` s that divides the output interval, with the fewest
 stages whose stability polynomial holds the linearised tyre's spectrum with a margin of 2

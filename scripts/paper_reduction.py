@@ -1,6 +1,6 @@
 """Reproduce the seed paper's Fig. 6 analogue (RRT10 vs RRT8 vs RRT7 over the cleat).
 
-    python experiments/paper_reduction.py [--out DIR]
+    python scripts/paper_reduction.py [--out DIR]
 
 is `jaxtyre experiment paper-reduction [--out DIR]`; the work is in
 `jaxtyre/experiments/paper_reduction.py`.

@@ -1,7 +1,7 @@
 """The drum rig (SAE J2730) against the drum radius: peak forces and contact length, flat road limit.
 
-    nice -n 10 .venv/bin/python experiments/drum_convergence.py            # rigid ring + flexring
-    nice -n 10 .venv/bin/python experiments/drum_convergence.py --no-flex  # the rigid ring only
+    nice -n 10 .venv/bin/python scripts/drum_convergence.py            # rigid ring + flexring
+    nice -n 10 .venv/bin/python scripts/drum_convergence.py --no-flex  # the rigid ring only
 
 RRT10, frey_ps2, 5778 N, 10 km/h over the 9.5 x 19 mm cleat, fixed axle above a drum of radius
 R (m) and on the flat road (R = inf). Writes docs/results/drum.json and docs/results/drum.md.
@@ -236,7 +236,7 @@ def main(argv=None) -> int:
         res["flexring"] = flexring([float(s) for s in a.flex_radii.split(",")])
     res["wall_s"] = time.perf_counter() - t0
     res["explanation"] = EXPLANATION
-    command = "nice -n 10 .venv/bin/python experiments/drum_convergence.py" + (" --no-flex" if a.no_flex else "")
+    command = "nice -n 10 .venv/bin/python scripts/drum_convergence.py" + (" --no-flex" if a.no_flex else "")
     res["command"] = command
     os.makedirs(a.out, exist_ok=True)
     with open(os.path.join(a.out, "drum.json"), "w") as f:

@@ -1,6 +1,6 @@
 """Recovery of known RRT10 parameters from synthetic cleat tests (the identification's acceptance).
 
-    .venv/bin/python experiments/recovery.py [--sigma 0.3] [--draws 5] [--first 1]
+    .venv/bin/python scripts/recovery.py [--sigma 0.3] [--draws 5] [--first 1]
                                              [--population 128] [--generations 40]
                                              [--refine-steps 30] [--refine-patience 10]
                                              [--std0 0.05] [--restart-after 0] [--design N]

@@ -1,6 +1,6 @@
 """What one cleat test can identify: the Cramer-Rao bound of the couplings and the cams.
 
-    .venv/bin/python experiments/identifiability.py [--noise 0.01] [--free k_x,...,ellips_shift]
+    .venv/bin/python scripts/identifiability.py [--noise 0.01] [--free k_x,...,ellips_shift]
                                                     [--out out/identifiability]
 
 At frey_ps2 (fixed axle, default cleat, 10 km/h, 5778 N, 0.5 s, 2 kHz), with white noise
@@ -14,7 +14,7 @@ eigenvalues name the combinations the test cannot see.
 Two parameter sets, one Jacobian each:
 
 * `couplings`: the ten couplings, the cams fixed lengths (a_e, b_e, c_e, l_s, a_half of
-  the tyre): the setting of `experiments/recovery.py` with its default `--free`.
+  the tyre): the setting of `scripts/recovery.py` with its default `--free`.
 * `with_geometry`: `--free` (default the ten couplings and the four cam ratios
   ellips_length, ellips_height, ellips_order, ellips_shift) in the dimensionless form a fit
   with free geometry uses (`models.rigid_ring_ratios.apply_ratios` at the test's load,

@@ -1,6 +1,6 @@
 """The foundation's acceptance figures, measured: run and read the table it prints.
 
-    .venv/bin/python experiments/foundation_checks.py [OUT_DIR]
+    .venv/bin/python scripts/foundation_checks.py [OUT_DIR]
 
 Writes OUT_DIR/foundation_checks.json (default out/foundation-checks). Every number
 comes from the public entry points (`jaxtyre.simulate.simulate`, `jaxtyre.models.rigid_ring.modes`).

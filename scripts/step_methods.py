@@ -13,7 +13,7 @@ with adaptive Tsit5 at rtol 1e-10 (`benchmarks/solver_choice.REF_SOLVER`) from t
   members the kernel launches dominate it, so it is no measure of cost: `make bench` measures
   the throughput of RKC2 and Tsit5 side by side at the production population.
 
-    .venv/bin/python experiments/step_methods.py docs/results   # ~3 min on 2 cores
+    .venv/bin/python scripts/step_methods.py docs/results   # ~3 min on 2 cores
 
 Writes `step_methods.json` and `step_methods.md` in the folder given.
 """
@@ -88,7 +88,7 @@ def case(speed, load):
 def table(res) -> str:
     out = ["# Fixed steps: RKC2 against Tsit5 on the cleat",
            "",
-           "Regenerate: `.venv/bin/python experiments/step_methods.py docs/results` (this page and "
+           "Regenerate: `.venv/bin/python scripts/step_methods.py docs/results` (this page and "
            "`step_methods.json`). frey_ps2, cleat, 0.5 s, 2 kHz output, 16 parameter sets (the ten couplings "
            "log-uniform in [0.7, 1.3] x nominal); errors against adaptive Tsit5 at rtol 1e-10, the worst member. "
            "The cost is the right-hand-side evaluations per simulated second; the throughput of the chosen RKC2 "
