@@ -660,7 +660,7 @@ def main(argv=None) -> int:
 
             one_thread()  # one run: latency-bound, one XLA thread (jaxtyre/cpu.py says why)
         _check_files(a)  # a file that is not there: said so, before any work
-        if hasattr(a, "load"):
+        if a.command in ("simulate", "modes", "fit", "sensitivity"):
             _resolve_load(a)  # no --load: the tyre's own nominal load
         _enable_compilation_cache()
         return _run(COMMANDS[a.command][2], a)

@@ -10,13 +10,14 @@ it states are its test's options unless the `@` options give them.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 import os
 from typing import Optional
 
 import numpy as np
+
+from .io._lines import csv_columns
 
 REQUIRED = ("t_s", "Fx_N", "Fz_N")
 #: per-test options and their types (names as the simulate options)
@@ -46,11 +47,6 @@ def steady_offsets(t, fx, fz, steady_s: float, load: float, where: str) -> tuple
     return -float(np.mean(fx[m])), float(load) - float(np.mean(fz[m]))
 
 
-def _cell(text: str, limit: int = 40) -> str:
-    """`repr` of a CSV cell for a message, shortened when long."""
-    return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
-
-
 def is_tydex(path: str) -> bool:
     """A TYDEX measurement file (`.tdx`, any case)?"""
     return os.path.splitext(path)[1].lower() == ".tdx"
@@ -68,33 +64,8 @@ def read_measured(path: str) -> dict[str, np.ndarray]:
             return read_tydex(path).forces()
         except ValueError as e:
             raise ValueError(f"--measured {e}") from None
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        try:
-            rows = [r for r in reader if r and not r[0].lstrip().startswith("#")]
-        except csv.Error as e:  # a cell longer than csv.field_size_limit(), ...
-            raise ValueError(f"--measured {path}: line {reader.line_num}: not readable as CSV ({e})") from None
-        except UnicodeDecodeError as e:
-            raise ValueError(f"--measured {path}: not UTF-8 text ({e.reason} at byte {e.start})") from None
-    if not rows:
-        raise ValueError(f"--measured {path}: the file is empty")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        raise ValueError(f"--measured {path}: missing column(s) {', '.join(missing)} (needs {', '.join(REQUIRED)})")
-    cols = {c: [] for c in REQUIRED}
-    idx = {c: header.index(c) for c in REQUIRED}
-    for line_no, r in enumerate(rows[1:], start=2):
-        for c in REQUIRED:
-            cell = r[idx[c]] if idx[c] < len(r) else ""
-            try:
-                v = float(cell)
-            except ValueError:
-                raise ValueError(f"--measured {path}: line {line_no}: {c} = {_cell(cell)} is not a number") from None
-            if not math.isfinite(v):
-                raise ValueError(f"--measured {path}: line {line_no}: {c} = {_cell(cell.strip())} must be finite")
-            cols[c].append(v)
-    out = {c: np.asarray(v) for c, v in cols.items()}
+    out = csv_columns(path, REQUIRED, f"--measured {path}", "the file is empty",
+                      lambda absent, header: f"missing column(s) {', '.join(absent)} (needs {', '.join(REQUIRED)})")
     t = out["t_s"]
     if t.size < 10:
         raise ValueError(f"--measured {path}: {t.size} samples; at least 10 are needed")

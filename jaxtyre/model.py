@@ -130,6 +130,15 @@ class Built(eqx.Module):
         return float(self.rig.speed)
 
 
+def check_distinct(names: tuple, label: str) -> tuple:
+    """`names` if at least one and none twice, else ValueError starting with `label` ("free = ")."""
+    if len(set(names)) != len(names):
+        raise ValueError(f"{label}{','.join(names)}: a name is given twice")
+    if not names:
+        raise ValueError(f"{label.rstrip(' =')}: at least one parameter is needed")
+    return names
+
+
 class AbstractTyreModel(eqx.Module):
     r"""What every tyre model supplies (see the module docstring for the table).
 
@@ -238,11 +247,7 @@ class AbstractTyreModel(eqx.Module):
             if n not in allowed:
                 raise ValueError(f"free = {n!r} is not a fittable parameter of model {self.name} "
                                  f"(fittable: {', '.join(allowed)})")
-        if len(set(names)) != len(names):
-            raise ValueError(f"free = {','.join(names)}: a name is given twice")
-        if not names:
-            raise ValueError("free: at least one parameter is needed")
-        return names
+        return check_distinct(names, "free = ")
 
 
 def _leaf_sig(b: Built):

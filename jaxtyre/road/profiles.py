@@ -24,7 +24,6 @@ samples.
 
 from __future__ import annotations
 
-import csv
 import inspect
 import math
 from pathlib import Path
@@ -34,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..io._lines import csv_columns
 from .grid import check_count, check_real, interp_uniform, is_concrete
 
 #: Default sample spacing (m).
@@ -392,11 +392,6 @@ def sampled(x, z, dx: float | None = None, x_ref: float | None = None) -> Profil
     return Profile(float(x[0]), dx, np.interp(xg, x, z), float(x_ref))
 
 
-def _cell(text: str, limit: int = 40) -> str:
-    """`repr` of a CSV cell for a message, shortened when long."""
-    return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
-
-
 def from_csv(path, dx: float | None = None, x_ref: float | None = None) -> Profile:
     """Profile from a CSV file with a header holding the columns `x_m` and `z_m` (m).
 
@@ -405,41 +400,11 @@ def from_csv(path, dx: float | None = None, x_ref: float | None = None) -> Profi
     one-line `ValueError` naming the file, line and value. Resampled by `sampled`.
     """
     path = Path(path)
-    with path.open(newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        try:
-            rows = [
-                (lineno, row)
-                for lineno, row in enumerate(reader, start=1)
-                if row and any(c.strip() for c in row) and not row[0].lstrip().startswith("#")
-            ]
-        except csv.Error as err:  # a cell longer than csv.field_size_limit(), ...
-            raise ValueError(f"{path}: line {reader.line_num}: not readable as CSV ({err})") from None
-        except UnicodeDecodeError as err:
-            raise ValueError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
-    if not rows:
-        raise ValueError(f"{path}: empty CSV, need a header with columns x_m and z_m")
-    header = [c.strip() for c in rows[0][1]]
-    missing = [c for c in ("x_m", "z_m") if c not in header]
-    if missing:
-        raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; the header has {header}")
-    ix, iz = header.index("x_m"), header.index("z_m")
-    xs, zs = [], []
-    for lineno, row in rows[1:]:
-        vals = []
-        for col, j in (("x_m", ix), ("z_m", iz)):
-            cell = row[j].strip() if j < len(row) else ""
-            try:
-                v = float(cell)
-            except ValueError:
-                raise ValueError(f"{path}: line {lineno}: {col} = {_cell(cell)} is not a number") from None
-            if not math.isfinite(v):
-                raise ValueError(f"{path}: line {lineno}: {col} = {_cell(cell)} must be finite")
-            vals.append(v)
-        xs.append(vals[0])
-        zs.append(vals[1])
+    cols = csv_columns(path, ("x_m", "z_m"), str(path), "empty CSV, need a header with columns x_m and z_m",
+                       lambda absent, header: f"missing column(s) {', '.join(absent)}; the header has {header}")
+    xs, zs = cols["x_m"], cols["z_m"]
     try:
-        return sampled(np.array(xs), np.array(zs), dx=dx, x_ref=x_ref)
+        return sampled(xs, zs, dx=dx, x_ref=x_ref)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
 

@@ -69,6 +69,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ...road.drum import sag as drum_sag
 from ...road.envelope import EffectiveRoad
 from ...road.grid import concrete_float, is_concrete
 from ...road.profiles import Profile
@@ -104,7 +105,7 @@ def sag(u, radius):
     $u^2 / (R + \sqrt{R^2 - u^2})$ (no cancellation); `_OUT_OF_REACH` for $|u| \ge R$."""
     inside = jnp.abs(u) < radius
     us = jnp.where(inside, u, 0.0)
-    return jnp.where(inside, us**2 / (radius + jnp.sqrt(radius**2 - us**2)), _OUT_OF_REACH)
+    return jnp.where(inside, drum_sag(us, radius), _OUT_OF_REACH)
 
 
 def reference_depth(radius, a_half):

@@ -24,7 +24,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ...model import AbstractTyreModel, Built
+from ...model import AbstractTyreModel, Built, check_distinct
 from .params import CAM_NAMES, PARAM_NAMES
 from .simulate import Solver, make_simulator
 from ...trace import Trace
@@ -52,11 +52,7 @@ def check_free(names) -> tuple[str, ...]:
             raise ValueError(f"--free {n}: the enveloping cams and the contact half length shape the effective "
                              f"road, which is built once per test, so fitting {n} would change nothing; "
                              f"set it in --params")
-    if len(set(names)) != len(names):
-        raise ValueError(f"--free {','.join(names)}: a name is given twice")
-    if not names:
-        raise ValueError("--free: at least one parameter is needed")
-    return names
+    return check_distinct(names, "--free ")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

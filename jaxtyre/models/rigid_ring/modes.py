@@ -107,10 +107,11 @@ DEGENERATE_RTOL = 1e-6
 #: Energy shares closer than this are a tie, broken by the order of `_CARRIERS`.
 _SHARE_TIE = 1e-9
 
-#: A rotation mode's labels when the rim and the ring both turn (see the module docstring).
-ROTATION_IN_PHASE = "rim and ring rotation, in phase"
-ROTATION_COUNTER_PHASE = "rim and ring rotation, counter-phase (windup)"
-ROTATION_ONE_BODY = "rim and ring rotation, one body"
+#: A rotation mode's labels when the rim and the ring both turn (see the module docstring; no
+#: comma: they are cells of modal_sensitivity.csv).
+ROTATION_IN_PHASE = "rim and ring rotation (in phase)"
+ROTATION_COUNTER_PHASE = "rim and ring rotation (counter-phase: windup)"
+ROTATION_ONE_BODY = "rim and ring rotation (one body)"
 #: The least energy share of each of the rim and the ring for a mode to be named by both.
 ROTATION_SHARE = 0.05
 

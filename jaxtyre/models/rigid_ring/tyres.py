@@ -845,8 +845,21 @@ def nominal_load(name_or_file) -> float:
     if name_or_file in _BUILDERS:
         return float(_lazy("REFERENCE_LOADS")[name_or_file])
     if is_tir(name_or_file) and os.path.isfile(name_or_file):
-        return float(rigid_ring_facts(read_tir(name_or_file), fields=("FNOMIN",))["FNOMIN"])
+        # every fact checked, as the tyre's build will: a bad file's message names all it lacks, not FNOMIN alone
+        return float(rigid_ring_facts(read_tir(name_or_file))["FNOMIN"])
     return DEFAULT_LOAD
+
+
+def nominal_load_source(name_or_file) -> str | None:
+    """Where [`nominal_load`][] takes the load from, in words ("FNOMIN", ...), or None for a tyre
+    that states none (a parameter TOML file: `DEFAULT_LOAD`)."""
+    from ...io.tir import is_tir
+
+    notes = {"frey_ps2": "Frey's cleat test", "tno_205_60r15": "FNOMIN",
+             "van_225_70r15c": "half the front axle load"}
+    if name_or_file in notes:
+        return notes[name_or_file]
+    return "FNOMIN" if is_tir(name_or_file) else None
 
 
 def _check_name(name: str) -> None:
