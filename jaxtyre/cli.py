@@ -198,13 +198,12 @@ def _resolve_load(a) -> None:
     if a.load is not None:
         a.load_source = a.load_note = "--load"
         return
-    from .models.rigid_ring.tyres import TYRE_NAMES, nominal_load
+    from .models.rigid_ring.tyres import nominal_load, nominal_load_source
 
     a.load = nominal_load(a.tyre)
-    if is_tir(a.tyre) or a.tyre == "tno_205_60r15":
-        a.load_source, a.load_note = "default: tyre nominal", "the tyre's nominal load, FNOMIN"
-    elif a.tyre in TYRE_NAMES:
-        a.load_source, a.load_note = "default: tyre nominal", "the tyre's nominal load"
+    source = nominal_load_source(a.tyre)
+    if source is not None:
+        a.load_source, a.load_note = "default: tyre nominal", f"the tyre's nominal load, {source}"
     else:
         a.load_source, a.load_note = "default", "the default: a parameter file states no nominal load"
 

@@ -19,7 +19,29 @@ from __future__ import annotations
 #: loads and the models' weight terms all use it).
 G = 9.81
 
-#: m/s per km/h: `speed_ms = speed_kmh * KMH`.
+#: m/s per km/h: `speed_ms = speed_kmh * KMH` (`kmh_to_ms_by_factor`).
 KMH = 1.0 / 3.6
 
-__all__ = ["G", "KMH"]
+
+# km/h <-> m/s, written once. `v / 3.6` and `v * KMH` may differ in the last bit, so each site
+# keeps the arithmetic it has always had: the speeds of a `Scenario` (and everything that must
+# equal them bit for bit) divide (`kmh_to_ms`); a traced speed of `Built.rig_at` multiplies by
+# the factor (`kmh_to_ms_by_factor`). Both work on floats and arrays (NumPy, JAX) alike.
+
+
+def kmh_to_ms(v):
+    """km/h -> m/s as `v / 3.6` (`Scenario.speed`)."""
+    return v / 3.6
+
+
+def ms_to_kmh(v):
+    """m/s -> km/h as `v * 3.6`."""
+    return v * 3.6
+
+
+def kmh_to_ms_by_factor(v):
+    """km/h -> m/s as `v * KMH` (one multiplication; may differ from `kmh_to_ms` in the last bit)."""
+    return v * KMH
+
+
+__all__ = ["G", "KMH", "kmh_to_ms", "kmh_to_ms_by_factor", "ms_to_kmh"]

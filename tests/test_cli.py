@@ -582,8 +582,10 @@ def test_each_command_offers_only_its_options():
 
 
 def test_nominal_load_of_each_tyre(tmp_path):
-    from jaxtyre.models.rigid_ring.tyres import TNO_TIR, nominal_load
+    from jaxtyre.models.rigid_ring.tyres import TNO_TIR, nominal_load, nominal_load_source
 
+    assert nominal_load_source("tno_205_60r15") == nominal_load_source(TNO_TIR) == "FNOMIN"
+    assert nominal_load_source("tyre.toml") is None
     assert nominal_load("frey_ps2") == 5778.0  # the default it always was (REFERENCE_LOADS has 5778.09)
     assert nominal_load("tno_205_60r15") == 4000.0  # FNOMIN
     assert nominal_load("van_225_70r15c") == pytest.approx(5616.225)

@@ -23,14 +23,15 @@ def fail(path, line, rule) -> ValueError:
     return ValueError(f"{path}: {where}: {rule}")
 
 
-def number(path, line, what, text, shown: int = 40) -> float:
-    """`text` as a finite float (see `NUMBER`), else the error naming `what` and the text."""
+def number(path, line, what, text, shown: int = 40, finite_hint: str = "") -> float:
+    """`text` as a finite float (see `NUMBER`), else the error naming `what` and the text
+    (`finite_hint` follows the rule for a non-finite value, e.g. how the format marks a gap)."""
     t = text.strip()
     if not NUMBER.match(t):
         raise fail(path, line, f"{what} = {t[:shown]!r} is not a number")
     v = float(t.replace("d", "e").replace("D", "e"))
     if not math.isfinite(v):
-        raise fail(path, line, f"{what} = {t[:shown]!r} must be finite")
+        raise fail(path, line, f"{what} = {t[:shown]!r} must be finite{finite_hint}")
     return v
 
 

@@ -50,7 +50,6 @@ import re
 from pathlib import Path
 
 import numpy as np
-from ._lines import NUMBER as _NUM
 from ._lines import fail as _fail
 from ._lines import read_bytes
 from ._lines import number as _number_rule
@@ -384,12 +383,8 @@ def _text_field(path, lineno, col, text):
         return math.nan
     if not t:
         raise _fail(path, lineno, f"field at column {col + 1} is blank (a missing value is written '*...')")
-    if not _NUM.match(t):
-        raise _fail(path, lineno, f"field at column {col + 1} = {t!r} is not a number")
-    v = float(t.replace("d", "e").replace("D", "e"))
-    if not math.isfinite(v):
-        raise _fail(path, lineno, f"field at column {col + 1} = {t!r} must be finite (a missing value is '*...')")
-    return v
+    return _number_rule(path, lineno, f"field at column {col + 1}", t, shown=len(t),
+                        finite_hint=" (a missing value is '*...')")
 
 
 def _text_rows(path, raw, hdr, nc, width, per_line, n_rows):
