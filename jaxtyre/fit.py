@@ -142,7 +142,7 @@ def build_for_fit(scn: Scenario, free, bounds: Optional[dict] = None):
 
 def _fit_geometry(scn: Scenario, free, bounds: Optional[dict] = None) -> Optional[dict]:
     """The free parameters that reshape `scn`'s build, with their bounds (`AbstractTyreModel.fit_geometry`)."""
-    return get_model(scn.model).fit_geometry(scn, free, bounds)
+    return None if free is None else get_model(scn.model).fit_geometry(scn, free, bounds)
 
 
 def _alike_key(scn: Scenario) -> Scenario:

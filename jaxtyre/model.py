@@ -51,7 +51,8 @@ from .batching import same_leaf
 from .constants import KMH
 from .trace import Trace
 
-__all__ = ["AbstractTyreModel", "Built", "Trace", "modes", "solve_stacked", "solve_stacked_flat", "stack_groups"]
+__all__ = ["AbstractTyreModel", "Built", "Trace", "modes", "solve_stacked", "solve_stacked_flat", "stack_groups",
+           "stacked_solve"]
 
 DIFF_MODES = ("reverse", "forward")
 
@@ -278,9 +279,19 @@ def solve_stacked(builts, params, mode: str = "reverse") -> Trace:
     is what sharing one `solver` object promises; each build brings its own leaves (rig:
     speed, load, start position; road; extra).
     """
+    solve, leaves = stacked_solve(builts, mode)
+    return solve(leaves, params)
+
+
+def stacked_solve(builts, mode: str = "reverse"):
+    """`(solve, leaves)`: `solve_stacked` not yet applied, for a caller that compiles it or splits it
+    over devices itself (`jaxtyre.sharding`): `solve(leaves, params) -> Trace` is pure (jit it;
+    every argument has the builds along its leading axis) and `leaves` are the builds' leaves
+    (what their solves read, `solve_inputs`) stacked; `solve_stacked(builts, params)` is
+    `solve(leaves, params)`."""
     builts, one = _stackable(builts, mode)
     leaves = [jnp.stack([jnp.asarray(x) for x in xs]) for xs in zip(*(jax.tree_util.tree_leaves(b) for b in builts))]
-    return jax.vmap(one)(leaves, params)
+    return jax.vmap(one), leaves
 
 
 def _stackable(builts, mode: str):

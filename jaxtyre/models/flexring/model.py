@@ -185,10 +185,10 @@ class FlexRingModel(AbstractTyreModel):
         return flexring_tyre(scn.tyre, scn.segments, scn.blocks), qc
 
     def road_for(self, scn, profile, params):
+        from .params import block_pitch
         from .scenario import contact_road
 
-        pitch = 2 * math.pi * params.r_belt / (params.n_seg * params.n_blocks)
-        return contact_road(profile, pitch)
+        return contact_road(profile, block_pitch(params))
 
     def start(self, b: Built, params, rig):
         q0, qd0, _ = steady_start(params, b.road, rig, b.extra.q0)

@@ -164,6 +164,12 @@ class FlexRingParams(eqx.Module):
         return eqx.tree_at(lambda p: [getattr(p, k) for k in kw], self, list(kw.values()))
 
 
+def block_pitch(p: FlexRingParams):
+    """Length (m) of one tread block's footprint: the belt's circumference over all its blocks (the
+    box filter of the road the blocks touch, `flexring.scenario.contact_road`)."""
+    return 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
+
+
 def continuum(p: FlexRingParams) -> dict:
     """Per-length moduli of the continuous ring that the discrete one approximates."""
     ds = p.r_belt * p.dphi

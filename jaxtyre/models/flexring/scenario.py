@@ -19,6 +19,7 @@ import numpy as np
 from ...constants import G
 from .integrator import SCHEME_KINDS, RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
 from .equations import ContactRoad, DrumContactRoad
+from .params import block_pitch
 from .static import contact_length, static_and_step
 from .tyres import flexring_tyre
 from ...scenario import MAX_STEPS, Scenario, _positive, check_common, check_samples
@@ -57,8 +58,7 @@ def build_flex(scn: Scenario):
     p = flexring_tyre(scn.tyre, scn.segments, scn.blocks)
     check_samples(scn)
     profile, _, x_start, z_start = build_road(scn, tp)
-    pitch = 2 * math.pi * p.r_belt / (p.n_seg * p.n_blocks)
-    road = contact_road(profile, pitch, scn.drum_radius if scn.rig == "drum" else None)
+    road = contact_road(profile, block_pitch(p), scn.drum_radius if scn.rig == "drum" else None)
     V = scn.speed
     spin = V / p.r_belt
     if scn.rig == "quarter-car":

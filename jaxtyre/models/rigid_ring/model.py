@@ -130,9 +130,10 @@ class RigidRingModel(AbstractTyreModel):
 
     def solve_inputs(self, b: Built) -> Built:
         """`solve` reads neither the built parameters (the call's replace them) nor the feature
-        road, nor the effective road when the cams are rebuilt from the profile."""
+        road, and either the effective road or (when the cams are rebuilt from it) the profile."""
         return dataclasses.replace(b, params=None, feature_road=None,
-                                   road=None if b.solver.window is not None else b.road)
+                                   road=None if b.solver.window is not None else b.road,
+                                   profile=b.profile if b.solver.window is not None else None)
 
     def options(self) -> tuple[str, ...]:
         """The rigid ring reads `contact`: its effective road from the two cams or the area contact."""
@@ -201,7 +202,8 @@ class RigidRingModel(AbstractTyreModel):
                                          adjoint=diffrax.ForwardMode(), t_start=t_start))
         return RigidRingSolver(run, run_fwd, window, spec)
 
-    def build_alike(self, scns, geometry: dict | None = None) -> list[Built]:
+    def build_alike(self, scns, geometry: dict | None = None, *, spec: Solver | None = None,
+                    t_start: float | None = None) -> list[Built]:
         r"""Builds of several tests that differ only in speed and load, made to share one solver.
 
         Built-in roads are built on one grid (the longest margin any of them needs), the cams'
@@ -212,24 +214,34 @@ class RigidRingModel(AbstractTyreModel):
         loads: one simulation of `n_tests x population` members instead of `n_tests` in turn).
         Otherwise (a road file of speed-dependent length, different steps) the builds are
         returned as `build` makes them, each with its own solver.
+
+        For a caller that runs the shared solver on more than the scenarios (its own parameter
+        sets, rigs, roads: leaves of the builds it replaces before `solve_stacked`):
+        `spec`, the RKC2 step and stages every build integrates with instead of its own (e.g. the
+        stages that hold every parameter set of a population, `step.rkc_stages`); `t_start`
+        (s), where every build's integration starts instead of the earliest quiet start of the
+        scenarios' roads (exact while every member rests in static equilibrium on flat road
+        until then, `simulate.make_simulator`).
         """
         from .roads import road_margin
 
         scns = list(scns)
-        if len(scns) < 2:
+        if len(scns) < 2 and spec is None and t_start is None:
             return [self.build(s, geometry) for s in scns]
         ps = [self.default_params(s)[0] for s in scns]
         margins = [road_margin(s, p) for s, p in zip(scns, ps)]
         margin = None if any(m is None for m in margins) else max(margins)
         bs = [self.build(s, geometry, margin) for s in scns]
         b0 = bs[0]
-        same = all(b.dt == b0.dt and b.solver.spec == b0.solver.spec and b.model == b0.model
+        same = all((spec is not None or (b.dt == b0.dt and b.solver.spec == b0.solver.spec)) and b.model == b0.model
                    and b.profile.z.shape == b0.profile.z.shape and b.profile.x0 == b0.profile.x0
                    and (b.solver.window is None) == (b0.solver.window is None)
                    and dataclasses.replace(b.scenario, speed_kmh=0.0, load=0.0, max_speed_kmh=None)
                    == dataclasses.replace(b0.scenario, speed_kmh=0.0, load=0.0, max_speed_kmh=None) for b in bs)
         if not same:
             return bs
+        spec = b0.solver.spec if spec is None else spec
+        start_at = t_start
         window = b0.solver.window
         if window is not None:
             from .geometry import union_window
@@ -242,8 +254,10 @@ class RigidRingModel(AbstractTyreModel):
             x_w = float(b0.profile.x0) + window.i0 * float(b0.profile.dx)
             t_start = min([t_start] + [max(0.0, (x_w - float(b.rig.x_start)) / b.scenario.speed - QUIET_MARGIN)
                                        if b.scenario.speed > 0 else 0.0 for b in bs])
-        solver = self._solver(b0.scenario, b0.rig, b0.solver.spec, window, t_start)
-        bs = [dataclasses.replace(b, t_start=t_start, solver=solver) for b in bs]
+        if start_at is not None:
+            t_start = float(start_at)
+        solver = self._solver(b0.scenario, b0.rig, spec, window, t_start)
+        bs = [dataclasses.replace(b, dt=spec.dt, t_start=t_start, solver=solver) for b in bs]
         if window is None:  # the solve reads each test's own effective road: only where it is not flat
             from ...road.envelope import EffectiveRoad
 
