@@ -47,10 +47,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .batching import same_leaf, varies
 from .distributed import on_main
+from .sharding import devices_for, mesh_shardings
 from .io.results import OutputError
 from .loss import LOSS_KINDS, Target, loss, make_target
 from .model import solve_stacked, solve_stacked_flat, stack_groups
@@ -423,8 +423,8 @@ def population_evaluator(objective: Callable, population: int):
     devices = jax.devices()
     procs = jax.process_count()
     if procs == 1:
-        n_dev = max(k for k in range(1, len(devices) + 1) if population % k == 0)
-        used = devices[:n_dev]
+        used = devices_for(population, devices)
+        n_dev = len(used)
     else:
         if population % procs:
             raise ValueError(f"--population {population} must be a multiple of the number of processes ({procs})")
@@ -432,8 +432,7 @@ def population_evaluator(objective: Callable, population: int):
         m = max(k for k in range(1, min(len(x) for x in per) + 1) if population % (k * procs) == 0)
         used = [d for x in per for d in x[:m]]
         n_dev = m * procs
-    mesh = Mesh(np.array(used), ("pop",))
-    sharded = NamedSharding(mesh, PartitionSpec("pop"))
+    sharded, replicated = mesh_shardings(used, "pop")
 
     batched = getattr(objective, "population", None) or jax.vmap(objective)  # make_objective's flat batches
     if procs == 1:
@@ -447,7 +446,6 @@ def population_evaluator(objective: Callable, population: int):
 
     from . import distributed
 
-    replicated = NamedSharding(mesh, PartitionSpec())
     compiled = {}
 
     def evaluate(u):

@@ -61,6 +61,7 @@ from .equations import (
 )
 from .extension import extension_forces, extension_solve, green
 from .params import FlexRingParams
+from ...rigs import suspension_energy, suspension_force
 from ...trace import MAX_FORCE, Trace, sample_times
 
 STEP_SAFETY = 0.8  # of the longest stable step at the static state (the contact stiffens at the obstacle)
@@ -135,7 +136,7 @@ def external_forces(p: FlexRingParams, rig: RigSpec, q, qd, q0):
     f = -G * m * gravity_mask(p)
     if rig.quarter_car:
         rel = (q[RIM_Z] - q0[RIM_Z]) - (q[BODY_Z] - q0[BODY_Z])
-        fs = rig.m_body * G + rig.k_susp * rel + rig.c_susp * (qd[RIM_Z] - qd[BODY_Z])
+        fs = suspension_force(rig.m_body, rig.k_susp, rig.c_susp, rel, qd[RIM_Z] - qd[BODY_Z])
         f = f.at[RIM_Z].add(-fs).at[BODY_Z].add(fs)
     return f
 
@@ -171,7 +172,7 @@ def energy(p: FlexRingParams, rig: RigSpec, road, q, qd, q0):
     e += G * jnp.sum(m * q * gravity_mask(p) * free_mask(p, rig))
     if rig.quarter_car:
         rel = (q[RIM_Z] - q0[RIM_Z]) - (q[BODY_Z] - q0[BODY_Z])
-        e += rig.m_body * G * rel + 0.5 * rig.k_susp * rel**2
+        e += suspension_energy(rig.m_body, rig.k_susp, rel)
     return e
 
 

@@ -46,6 +46,16 @@ def contact_road(profile, footprint: float, drum_radius: float | None = None) ->
     return DrumContactRoad(float(profile.x0), float(profile.dx), jnp.asarray(z), 1.0 / float(drum_radius))
 
 
+def quarter_car_spec(p, qc, speed: float) -> tuple[RigSpec, float]:
+    """`(RigSpec, static load N)` of the quarter car `qc` (`QuarterCarParams`: m_body, k_susp, c_susp,
+    m_unsprung) on the flexible ring `p` at `speed` (m/s): the rim carries the unsprung mass less the
+    belt (the belt's weight is on its own nodes), the static load is the rim's and the body's weight."""
+    m_rim = float(qc.m_unsprung) - p.belt_mass
+    if m_rim <= 0:
+        raise ValueError(f"m_unsprung = {float(qc.m_unsprung):g} kg must exceed the belt mass ({p.belt_mass:g} kg)")
+    return RigSpec(True, speed, m_rim, float(qc.m_body), float(qc.k_susp), float(qc.c_susp)), (m_rim + float(qc.m_body)) * G
+
+
 def build_flex(scn: Scenario):
     """Validate and build a flexible ring scenario: returns a dict of everything `run` needs."""
     check_common(scn, ("segments", "blocks"))
@@ -64,11 +74,7 @@ def build_flex(scn: Scenario):
     if scn.rig == "quarter-car":
         if qc is None:
             raise ValueError(f"rig = 'quarter-car' needs quarter-car data that tyre {scn.tyre!r} lacks")
-        m_rim = float(qc.m_unsprung) - p.belt_mass
-        if m_rim <= 0:
-            raise ValueError(f"m_unsprung = {float(qc.m_unsprung):g} kg must exceed the belt mass ({p.belt_mass:g} kg)")
-        rig = RigSpec(True, V, m_rim, float(qc.m_body), float(qc.k_susp), float(qc.c_susp))
-        static_load = (m_rim + float(qc.m_body)) * G
+        rig, static_load = quarter_car_spec(p, qc, V)
     else:
         rig = RigSpec(False, V, p.m_rim, 1.0, 0.0, 0.0)
         static_load = scn.load

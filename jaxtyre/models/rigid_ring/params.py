@@ -37,6 +37,8 @@ import math
 
 import equinox as eqx
 
+from ...rigs import QUARTER_CAR_NAMES, QuarterCarParams  # noqa: F401 (the quarter car is every model's)
+
 #: The contract's names, in the order of the seed paper (the ten couplings first).
 COUPLING_NAMES = (
     "k_x", "c_x", "k_z", "c_z", "k_theta", "c_theta", "k_vr", "c_vr", "k_cr", "c_cr",
@@ -47,10 +49,6 @@ CAM_NAMES = ("a_e", "b_e", "c_e", "l_s")
 CONTACT_NAMES = ("k_contact", "c_contact", "mu", "c_fk")
 PARAM_NAMES = COUPLING_NAMES + INERTIA_NAMES + GEOMETRY_NAMES + CAM_NAMES + CONTACT_NAMES
 
-#: Quarter-car names: sprung mass, suspension spring and damper, and the whole
-#: unsprung mass (axle + rim + tyre; the rim body of the tyre model gets what is
-#: left after the ring and tread masses).
-QUARTER_CAR_NAMES = ("m_body", "k_susp", "c_susp", "m_unsprung")
 
 #: Parameters that may be zero (dampers, friction); all others must be > 0.
 MAY_BE_ZERO = frozenset(
@@ -103,23 +101,6 @@ class TyreParams(eqx.Module):
     @staticmethod
     def from_dict(d: dict) -> "TyreParams":
         return TyreParams(**{n: d[n] for n in PARAM_NAMES})
-
-
-class QuarterCarParams(eqx.Module):
-    """Quarter car: sprung mass on a linear spring and damper above the wheel."""
-
-    m_body: float  # kg, sprung mass of this corner
-    k_susp: float  # N/m, suspension spring at the wheel
-    c_susp: float  # N s/m, suspension damper at the wheel
-    m_unsprung: float  # kg, axle + rim + tyre
-
-    def to_dict(self) -> dict[str, float]:
-        return {n: float(getattr(self, n)) for n in QUARTER_CAR_NAMES}
-
-    def replace(self, **changes) -> "QuarterCarParams":
-        d = self.to_dict()
-        d.update(changes)
-        return QuarterCarParams(**d)
 
 
 def _short(value, limit: int = 40) -> str:

@@ -26,14 +26,13 @@ its centre passes the obstacle's reference point `x_ref` at `t_obstacle` (s).
 
 from __future__ import annotations
 
-from ...rigs import RIG_NAMES, Drive
-
 import math
 from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
 
+from ...rigs import RIG_NAMES, Drive, suspension_force
 from .equations import G, Couplings, RimMotion, TyreState, static_state, tyre_rhs
 from .params import QuarterCarParams, TyreParams
 
@@ -140,9 +139,8 @@ class QuarterCar(eqx.Module):
 
     def suspension_force(self, state: State, setup: Setup, qc: QuarterCarParams):
         r = state.rig
-        m_s = qc.m_body
         rel = (r.z_r - setup.z_axle0) - (r.z_s - setup.z_body0)
-        return m_s * G + qc.k_susp * rel + qc.c_susp * (r.vz_r - r.vz_s)
+        return suspension_force(qc.m_body, qc.k_susp, qc.c_susp, rel, r.vz_r - r.vz_s)
 
     def rhs(self, t, state: State, p, cfg: Couplings, road, setup: Setup, qc: QuarterCarParams):
         dy, f = tyre_rhs(p, cfg, state.tyre, _driven(self.drive, t, self.rim(t, state, setup), p), road)
