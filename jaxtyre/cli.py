@@ -30,8 +30,7 @@ import sys
 import time
 
 from .failure import SimulationFailed, check_trace, describe_failure
-from .io.results import FolderLock, OutputError
-from .io.results import write_csv, write_json, write_table  # noqa: F401 (also importable from here)
+from .io.results import FolderLock, OutputError, write_csv, write_json, write_table  # noqa: F401 (also importable from here)
 from .io.tir import is_tir, write_tir
 
 EXIT_OK = 0
@@ -304,8 +303,8 @@ def _add_simulate_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_modes(a) -> int:
     from .model import modes
-    from .scenario import Scenario, _positive
     from .models import build
+    from .scenario import Scenario, _positive
 
     t0 = time.perf_counter()
     _positive("load", a.load)
@@ -493,8 +492,8 @@ def _add_modes_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_sensitivity(a) -> int:
     from . import sensitivity as sens
-    from .plots import write_model_comparison_png, write_sensitivity_png
     from .models import build
+    from .plots import write_model_comparison_png, write_sensitivity_png
 
     t0 = time.perf_counter()
     b = build(_scenario(a))

@@ -18,6 +18,7 @@ from typing import Optional
 import numpy as np
 
 from .io._lines import csv_columns
+from .io.tydex import read_tydex
 
 REQUIRED = ("t_s", "Fx_N", "Fz_N")
 #: per-test options and their types (names as the simulate options)
@@ -58,8 +59,6 @@ def read_measured(path: str) -> dict[str, np.ndarray]:
     if not os.path.isfile(path):
         raise ValueError(f"--measured {path!r}: no such file")
     if is_tydex(path):
-        from .io.tydex import read_tydex
-
         try:
             return read_tydex(path).forces()
         except ValueError as e:
@@ -101,7 +100,6 @@ def tydex_conditions(path: str) -> dict:
     (`{"speed": .., "load": ..}`, either absent where the file does not state it); {} for a CSV."""
     if not (is_tydex(path) and os.path.isfile(path)):
         return {}
-    from .io.tydex import read_tydex
 
     try:
         td = read_tydex(path)

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .io.results import atomic_path
+from .models.flexring.equations import RIM_X, RIM_Z, block_tips, nodes
 
 DPI = 110  # dots per inch of the PNG files
 
@@ -215,8 +216,6 @@ def belt_figure(p, profile, q_static, q_impact, t_impact: float, title: str) -> 
     Left: the whole wheel; right: the contact region at true scale. Coordinates relative to
     the rim centre at each instant (m); the road shown relative to it too.
     """
-    from .models.flexring.equations import RIM_X, RIM_Z, block_tips, nodes
-
     fig = Figure(figsize=(11, 4.6))
     axes = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.6]})
     x_road = np.asarray(profile.x)

@@ -13,12 +13,10 @@ $$F_s = m_\mathrm{body}\,g + k_\mathrm{susp}\,\mathrm{rel} + c_\mathrm{susp}\,\m
 
 from __future__ import annotations
 
-
 import equinox as eqx
 import jax.numpy as jnp
 
 from .constants import G
-
 
 RIG_NAMES = ("fixed-axle", "quarter-car", "drum")
 

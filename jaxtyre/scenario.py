@@ -12,8 +12,7 @@ import math
 import numbers
 from typing import Optional
 
-from .constants import KMH
-from .rigs import RIG_NAMES
+from .rigs import RIG_NAMES, Drive
 from .trace import DEFAULT_SAMPLE_RATE
 
 ROAD_NAMES = ("cleat", "step", "bump", "rumble", "flat")
@@ -66,8 +65,6 @@ class Scenario:
 
     def drive(self):
         """The rig's [`jaxtyre.rigs.Drive`][]: a torque or a slip-ratio step, or None (free rolling)."""
-        from .rigs import Drive
-
         if self.slip_ratio is not None:
             return Drive("slip", float(self.slip_ratio), float(self.slip_time))
         if self.torque != 0.0:

@@ -112,11 +112,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .features import FEATURE_NAMES, Windows, exact_features, windows as feature_windows_of
+from .features import FEATURE_NAMES, Windows, exact_features
+from .features import windows as feature_windows_of
 from .models.rigid_ring.equations import ROTATION, Couplings
+from .models.rigid_ring.model import RigidRingModel
 from .models.rigid_ring.modes import modes
 from .models.rigid_ring.params import CAM_NAMES, COUPLING_NAMES, GEOMETRY_NAMES, PARAM_NAMES, TyreParams
+from .models.rigid_ring.rkc import stages_for
 from .models.rigid_ring.simulate import Solver, make_simulator
+from .models.rigid_ring.step import STABILITY_MARGIN, cheapest_step, spectrum
 from .trace import sample_times
 
 #: The seed's perturbation: each parameter multiplied by 1.5.
@@ -143,8 +147,6 @@ MODAL_STEP = 1e-3  # step in ln(theta) of the modal central differences
 def couplings_of(b) -> Couplings:
     """The rigid ring's couplings of the built test `b` (the study varies and removes them); a
     ValueError for a model without them."""
-    from .models.rigid_ring.model import RigidRingModel
-
     if not isinstance(b.model, RigidRingModel):
         raise ValueError(f"model = {b.model.name!r} has no rim-ring couplings: the coupling sensitivity and reduction "
                          f"study applies to the rigid ring models (rrt10, rrt8, rrt7)")
@@ -217,9 +219,6 @@ def simulator(b, cfg: Couplings | None = None, mode: str = "reverse", params=Non
     scn = b.scenario
     solver = getattr(b.solver, "spec", None) or (Solver() if scn.dt is None else Solver(dt=scn.dt))
     if params is not None and solver.kind == "fixed" and solver.method == "rkc":
-        from .models.rigid_ring.step import STABILITY_MARGIN, cheapest_step, spectrum
-        from .models.rigid_ring.rkc import stages_for
-
         ev = spectrum(params, couplings_of(b) if cfg is None else cfg, scn.load)
         need = stages_for(ev, solver.dt, STABILITY_MARGIN)
         if need is not None:

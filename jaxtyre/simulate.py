@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-
 import time
 
 import jax
 
-
 from .models import build
-from .trace import trace_columns, trace_features
 from .scenario import Scenario
+from .trace import trace_columns, trace_features
 
 
 def simulate(scn: Scenario):

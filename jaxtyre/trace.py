@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-
 from typing import NamedTuple
-
 
 import jax.numpy as jnp
 import numpy as np
-
-
 
 DEFAULT_SAMPLE_RATE = 2000.0  # Hz
 

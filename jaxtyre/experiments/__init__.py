@@ -14,11 +14,7 @@ here and one line in `MODULES` and `DESCRIPTIONS`.
 
 from __future__ import annotations
 
-from . import contact_methods
-from . import paper_fit
-from . import paper_quarter_car
-from . import paper_reduction
-from . import rumble_strips
+from . import contact_methods, paper_fit, paper_quarter_car, paper_reduction, rumble_strips
 
 MODULES = {
     "paper-reduction": paper_reduction,

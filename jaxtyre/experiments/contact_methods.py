@@ -71,8 +71,8 @@ def _reference(speed: float) -> dict:
 def _flexring_step() -> dict:
     import jax
 
-    from ..scenario import Scenario
     from ..models import build
+    from ..scenario import Scenario
 
     scn = Scenario(model="flexring", tyre=TYRE, rig="fixed-axle", road="step", road_options=(("height", STEP_HEIGHT),),
                    speed_kmh=10.0, load=LOAD, duration=1.0, t_obstacle=0.75, sample_rate=2000.0)
@@ -132,8 +132,8 @@ def compute() -> dict:
 
     from ..loss import nrmse
     from ..measurement import steady_offsets
-    from ..scenario import Scenario
     from ..models import build
+    from ..scenario import Scenario
 
     base = Scenario(model="rrt10", tyre=TYRE, rig="fixed-axle", road="cleat", speed_kmh=10.0, load=LOAD,
                     duration=0.5, max_speed_kmh=40.0)

@@ -41,13 +41,12 @@ and `summary.json`.
 
 from __future__ import annotations
 
-import dataclasses
 import csv
+import dataclasses
 import math
 import os
 import sys
 import time
-
 from typing import Optional
 
 import numpy as np
@@ -56,11 +55,11 @@ from .. import features as feat
 from ..identify import build_test
 from ..loss import nrmse
 from ..measurement import read_measured
+from ..models import build
 from ..models.rigid_ring.equations import MODELS
 from ..models.rigid_ring.params import COUPLING_NAMES
-from ..scenario import Scenario
-from ..models import build
 from ..models.rigid_ring.step import check_step
+from ..scenario import Scenario
 
 TYRE = "frey_ps2"
 MODEL_NAMES = ("rrt10", "rrt8", "rrt7")

@@ -43,10 +43,10 @@ from typing import Optional
 import numpy as np
 
 from ..features import impact_interval
-from ..models.rigid_ring.ratios import RATIO_NAMES
-from ..scenario import Scenario
 from ..models import build
+from ..models.rigid_ring.ratios import RATIO_NAMES
 from ..models.rigid_ring.step import check_step
+from ..scenario import Scenario
 from ..trace import trace_columns
 from . import paper_fit
 

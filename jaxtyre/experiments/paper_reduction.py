@@ -23,9 +23,9 @@ import time
 import numpy as np
 
 from ..features import FEATURE_NAMES
+from ..models import build
 from ..models.rigid_ring.equations import RRT7, RRT8, RRT10
 from ..scenario import Scenario
-from ..models import build
 from ..sensitivity import ACCEPT_TOL, compare, feature_scales, feature_windows, run_model
 
 SCENARIO = Scenario(model="rrt10", tyre="frey_ps2", rig="fixed-axle", road="cleat", speed_kmh=10.0,

@@ -35,7 +35,7 @@ same quarter car, road and window:
 
 The wheel starts settled in static equilibrium on the flat lead-in (RRT10: the rig's static
 start, integrated from just before anything changes; the flexible ring: its steady-rolling
-start, `flexring_sim.rolling_start`, integrated from t = 0). The **contact patch** (half
+start, `flexring.integrator.rolling_start`, integrated from t = 0). The **contact patch** (half
 length $a$ = the tyre's pressure-area `a_half`, which the flexible ring is calibrated to)
 meets the strip when its front edge reaches the leading edge of the first groove, at
 $t_c$ = `T_CONTACT` = 0.05 s for every case and both models (the RRT10 cams, $l_s/2 < a$
@@ -67,14 +67,18 @@ sampled at 2 kHz:
 
 ## Batching
 
-RRT10: the ordinary `rigs.QuarterCar` and `simulate.make_simulator` ([`batch_simulator`][]),
-each member's speed, start, quarter car, tyre and road (`road.envelope` of `road.rumble`:
-one envelope per (road set, depth) of its longest strip, cut after each member's last groove,
-[`shorter_strip`][]) traced leaves; the nominal set and every one-at-a-time variation are
-members of one vmapped call of common duration 3 s. The flexible ring
-([`flex_batch_simulator`][]): `flexring_sim.make_flex_simulator` with each member's tyre,
-road heights, start and `FlexRig` as traced leaves, one vmapped call per seed duration
-(four compilations). Both batches are split over the JAX CPU devices (one per core under
+Each model runs through its own batch solve. RRT10 ([`rrt10_builds`][], [`simulate_sets`][]):
+one build per case (`RigidRingModel.build_alike`, `rigs.QuarterCar`), all sharing one solver
+(the step and stages that hold every assumption set's tyre, from just before first contact);
+a member is its case's build with its own road (`road.envelope` of `road.rumble`: one
+envelope per (road set, depth) of its longest strip, cut after each member's last groove,
+[`shorter_strip`][]), start position and quarter car as leaves, solved with its tyre by
+`model.stacked_solve` (`solve_stacked`): the nominal set and every one-at-a-time variation
+are members of one vmapped solve of common duration 3 s. The flexible ring ([`flex_batch`][]):
+`models.flexring.batch.build_batch` of a build per seed duration (four compilations), each
+member's ring, `FlexRig` ([`flex_rig`][]), block road ([`cut_block_roads`][]) and static shape
+(one static solve per ring, load and speed, moved to each member's start) its own. Both
+batches are split over the JAX CPU devices (`jaxtyre.sharding`; one device per core under
 `jaxtyre experiment`: `run.shards_population`).
 
 ## Uncertainty
@@ -94,6 +98,7 @@ import dataclasses
 import functools
 import math
 import os
+import tempfile
 import time
 from typing import NamedTuple, Sequence
 
@@ -101,15 +106,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..constants import kmh_to_ms, ms_to_kmh
+from ..features import butter2, sosfiltfilt
+from ..model import stacked_solve
+from ..models import build, get_model
 from ..models.rigid_ring.equations import RRT10, G
 from ..models.rigid_ring.params import QuarterCarParams
 from ..models.rigid_ring.rigs import QuarterCar
-from ..road import DEFAULT_DX, EffectiveRoad, Profile, envelope, groove_radius, rumble
-from ..models.rigid_ring.roads import QUIET_MARGIN
+from ..models.rigid_ring.simulate import DEFAULT_DT, Solver
 from ..models.rigid_ring.step import cheapest_step, fastest_rate, rkc_stages, spectrum
-from ..models.rigid_ring.simulate import DEFAULT_DT, Solver, make_simulator
-from ..trace import DEFAULT_SAMPLE_RATE, MAX_FORCE
-from ..models.rigid_ring.tyres import FREY, REFERENCE_LOADS, TNO, VAN, series, tyre, vertical_modes
+from ..models.rigid_ring.tyres import (FREY, REFERENCE_LOADS, TNO, VAN, damper_from_ratio, series, tyre,
+                                       vertical_modes)
+from ..road import DEFAULT_DX, EffectiveRoad, Profile, envelope, groove_radius, rumble
+from ..scenario import Scenario
+from ..sharding import padded_size, shard_batch, unshard
+from ..trace import DEFAULT_SAMPLE_RATE
 
 # --------------------------------------------------------------------------
 # Facts (scenarios.md "Shoulder rumble strips", seed 002 Tables 3 and 4)
@@ -148,7 +159,7 @@ class Case:
 
     @property
     def speed(self) -> float:
-        return self.speed_kmh / 3.6
+        return kmh_to_ms(self.speed_kmh)
 
 
 #: The 35 cases, depth-major in the order of the scenarios.md table.
@@ -197,8 +208,7 @@ def wheel_rate_for(ride_frequency_hz: float, m_body: float, k_tyre: float = K_TY
 
 def ride_frequency(qc: QuarterCarParams, k_tyre: float = K_TYRE) -> float:
     r"""Ride frequency (Hz): $\frac{1}{2\pi}\sqrt{K/m_s}$ with the ride rate $K = k_s k_t/(k_s + k_t)$."""
-    k_ride = qc.k_susp * k_tyre / (qc.k_susp + k_tyre)
-    return math.sqrt(k_ride / qc.m_body) / (2.0 * math.pi)
+    return math.sqrt(series(qc.k_susp, k_tyre) / qc.m_body) / (2.0 * math.pi)
 
 
 def damping_ratio(qc: QuarterCarParams) -> float:
@@ -222,8 +232,7 @@ def van_front_corner(m_unsprung: float = CORNER_CHOICES["m_unsprung"][0],
     """
     m_body = corner_mass - m_unsprung
     k = wheel_rate_for(ride_frequency_hz, m_body)
-    return QuarterCarParams(m_body=m_body, k_susp=k, c_susp=2.0 * zeta * math.sqrt(k * m_body),
-                            m_unsprung=m_unsprung)
+    return QuarterCarParams(m_body=m_body, k_susp=k, c_susp=damper_from_ratio(zeta, k, m_body), m_unsprung=m_unsprung)
 
 
 NOMINAL_CORNER = van_front_corner()
@@ -362,7 +371,7 @@ def variations() -> dict:
                        "k_susp and c_susp kept"),
         "k_susp": (wheel_rate_for(1.2, _m_s), wheel_rate_for(1.5, _m_s), "N/m",
                    "the wheel rates of ride frequencies 1.2 and 1.5 Hz (nominal masses); c_susp kept"),
-        "c_susp": (2 * 0.25 * math.sqrt(NOMINAL_CORNER.k_susp * _m_s), 2 * 0.35 * math.sqrt(NOMINAL_CORNER.k_susp * _m_s),
+        "c_susp": (damper_from_ratio(0.25, NOMINAL_CORNER.k_susp, _m_s), damper_from_ratio(0.35, NOMINAL_CORNER.k_susp, _m_s),
                    "N s/m", "damping ratios 0.25 and 0.35 on the nominal spring and sprung mass"),
         "period": (0.275, 0.335, "m",
                    "groove period (not in the seed): FHWA 12 in (305 mm) +-10 %, i.e. 275-335 mm, "
@@ -456,7 +465,7 @@ def shorter_strip(eff: EffectiveRoad, n_grooves: int, period: float, n_samples: 
     on the same lands whether groove n+1 exists or not (the next groove starts (p - w)/2 = 72.5 mm after
     `x_cut`, beyond the front cam's l_s/2 = 28 mm), and from the middle of the land on both cams sit on
     flat road, where the effective road is exactly 0. One envelope per (set, depth) instead of one per
-    case. The flexible ring's block road is cut at the same place (`flex_roads`).
+    case. The flexible ring's block road is cut at the same place (`cut_block_roads`).
     """
     tabs = np.stack([np.asarray(eff.w), np.asarray(eff.tan_beta), np.asarray(eff.dwdx)])
     out = np.zeros((3, eff.n if n_samples is None else n_samples))
@@ -494,83 +503,15 @@ def crossing(case: Case, period: float, a_half: float) -> Crossing:
 
 
 # --------------------------------------------------------------------------
-# The band-limited metric: a zero-phase Butterworth band-pass in numpy
+# The band-limited metric: a zero-phase Butterworth band-pass (`features.sosfiltfilt`)
 # --------------------------------------------------------------------------
 
 BAND_HZ = (0.5, 200.0)  # Hz, the band-limited metric's pass band
 
 
-def butter2(kind: str, f_c: float, fs: float) -> np.ndarray:
-    r"""Second-order Butterworth section `[b0, b1, b2, 1, a1, a2]` (`"lowpass"` or `"highpass"`), corner `f_c`
-    (Hz) at sample rate `fs`: the analogue $\omega_c^2/(s^2 + \sqrt2\,\omega_c s + \omega_c^2)$ (or
-    $s^2/(\dots)$) through the bilinear transform, prewarped so the corner is exact: with $K = \tan(\pi f_c/f_s)$
-    and $n = 1/(1 + \sqrt2 K + K^2)$, $a = (1,\ 2(K^2 - 1)n,\ (1 - \sqrt2 K + K^2)n)$, $b = K^2 n (1, 2, 1)$
-    (low-pass) or $n(1, -2, 1)$ (high-pass)."""
-    if not 0.0 < f_c < fs / 2.0:
-        raise ValueError(f"filter corner {f_c:g} Hz must lie within 0 .. {fs / 2:g} Hz (Nyquist)")
-    K = math.tan(math.pi * f_c / fs)
-    n = 1.0 / (1.0 + math.sqrt(2.0) * K + K * K)
-    a = [1.0, 2.0 * (K * K - 1.0) * n, (1.0 - math.sqrt(2.0) * K + K * K) * n]
-    if kind == "lowpass":
-        b = [K * K * n, 2.0 * K * K * n, K * K * n]
-    elif kind == "highpass":
-        b = [n, -2.0 * n, n]
-    else:
-        raise ValueError(f"kind = {kind!r}: 'lowpass' or 'highpass'")
-    return np.array(b + a)
-
-
 def band_sections(fs: float, band: tuple = BAND_HZ) -> np.ndarray:
-    """The band-pass as second-order sections (2, 6): high-pass at band[0], low-pass at band[1]."""
+    """The band-pass as second-order sections (2, 6): high-pass at band[0], low-pass at band[1] (`features.butter2`)."""
     return np.stack([butter2("highpass", band[0], fs), butter2("lowpass", band[1], fs)])
-
-
-def sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Cascade of second-order sections (direct form II transposed) along the last axis of `x`;
-    `zi` (sections, ..., 2) the initial states. Returns `(y, final states)`."""
-    y = np.moveaxis(np.array(x, dtype=float), -1, 0).copy()  # time first: one row per step
-    zf = np.empty_like(zi, dtype=float)
-    for s, (b0, b1, b2, _, a1, a2) in enumerate(np.asarray(sos, dtype=float)):
-        z0, z1 = np.array(zi[s][..., 0], dtype=float), np.array(zi[s][..., 1], dtype=float)
-        for n in range(y.shape[0]):
-            xn = y[n].copy()
-            yn = b0 * xn + z0
-            z0 = b1 * xn - a1 * yn + z1
-            z1 = b2 * xn - a2 * yn
-            y[n] = yn
-        zf[s] = np.stack([z0, z1], axis=-1)
-    return np.moveaxis(y, 0, -1), zf
-
-
-def sosfilt_zi(sos: np.ndarray) -> np.ndarray:
-    r"""Initial states (sections, 2) of the cascade's steady state for a unit step: per section the solution of
-    $(I - A^\top) z = b_{1:} - a_{1:} b_0$ ($A$ the companion matrix of $a$), times the DC gain of the
-    sections before it."""
-    out = np.empty((len(sos), 2))
-    scale = 1.0
-    for s, (b0, b1, b2, _, a1, a2) in enumerate(np.asarray(sos, dtype=float)):
-        m = np.array([[1.0 + a1, -1.0], [a2, 1.0]])
-        out[s] = scale * np.linalg.solve(m, np.array([b1 - a1 * b0, b2 - a2 * b0]))
-        scale *= (b0 + b1 + b2) / (1.0 + a1 + a2)
-    return out
-
-
-def sosfiltfilt(sos: np.ndarray, x: np.ndarray, padlen: int | None = None) -> np.ndarray:
-    """Zero-phase filtering along the last axis: forward, then backward, through `sos`, after an odd
-    extension of `padlen` samples at each end (default 3 (2 sections + 1)), each pass started in the steady
-    state of its first sample (`sosfilt_zi`): the rule of `scipy.signal.sosfiltfilt` (checked against it)."""
-    x = np.asarray(x, dtype=float)
-    n = 3 * (2 * len(sos) + 1) if padlen is None else int(padlen)
-    if n >= x.shape[-1]:
-        raise ValueError(f"sosfiltfilt: {x.shape[-1]} samples are too few for a pad of {n}")
-    if n > 0:
-        left, right = x[..., :1], x[..., -1:]
-        x = np.concatenate([2 * left - x[..., n:0:-1], x, 2 * right - x[..., -2:-(n + 2):-1]], axis=-1)
-    zi = sosfilt_zi(sos).reshape((len(sos),) + (1,) * (x.ndim - 1) + (2,))
-    y, _ = sosfilt(sos, x, zi * x[..., :1])
-    y, _ = sosfilt(sos, y[..., ::-1], zi * y[..., -1:])
-    y = y[..., ::-1]
-    return y[..., n:-n] if n > 0 else y
 
 
 def band_pad(fs: float, band: tuple = BAND_HZ) -> int:
@@ -615,62 +556,13 @@ def window_metrics(az: np.ndarray, t: np.ndarray, crossings: Sequence[Crossing],
 
 
 # --------------------------------------------------------------------------
-# Batched runs: RRT10 and the flexible ring
+# Batched runs: RRT10 and the flexible ring, each through its model's own batch solve
 # --------------------------------------------------------------------------
 
 
-def _shard(tree, n_members: int):
-    """`tree` (leaves with the member axis first) placed across the JAX devices when their number divides
-    `n_members` and is more than one (else unchanged)."""
-    devices = jax.devices()
-    n = max(k for k in range(1, len(devices) + 1) if n_members % k == 0)
-    if n == 1:
-        return tree
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    sharding = NamedSharding(Mesh(np.array(devices[:n]), ("members",)), PartitionSpec("members"))
-    return jax.device_put(tree, sharding)
-
-
-def _pad_members(n: int) -> int:
-    """Members after padding to a multiple of the JAX device count (the pad repeats the last member)."""
-    k = len(jax.devices())
-    return int(math.ceil(n / k) * k)
-
-
-def _take_pad(x: np.ndarray, n: int) -> np.ndarray:
-    """`x` (members first) with its last row repeated up to `n` rows."""
-    if len(x) == n:
-        return x
-    return np.concatenate([x, np.repeat(x[-1:], n - len(x), axis=0)])
-
-
-def _stack(trees, n: int | None = None):
-    """Leaves stacked along a new first axis (padded to `n` members by repeating the last)."""
-    trees = list(trees)
-    if n is not None:
-        trees += [trees[-1]] * (n - len(trees))
+def _stacked(trees):
+    """Parameter sets stacked on a new leading axis, every leaf as float64 (`model.solve_stacked`'s `params`)."""
     return jax.tree_util.tree_map(lambda *xs: jnp.asarray(np.asarray(xs, dtype=float)), *trees)
-
-
-@functools.lru_cache(maxsize=8)
-def batch_simulator(duration: float, sample_rate: float, dt: float, t_start: float, x0: float, dx: float,
-                    stages: int = 3):
-    """Jitted `f(p, qc, w, tan_beta, dwdx, rig) -> (az_axle, Fz_road, ok)`, vmapped over members (RRT10).
-
-    One `simulate.make_simulator` on the ordinary `rigs.QuarterCar`: each member's speed, start position
-    (`rig`: a `QuarterCar` of arrays), quarter car (`QuarterCarParams`), tyre (`TyreParams`) and effective
-    road (an `EffectiveRoad` on the grid `x0 + i dx`) are traced leaves, so one compilation serves every
-    member. The road tables `w, tan_beta, dwdx` are (members, n): member m's road is row m.
-    """
-    template = QuarterCar(speed=1.0, load=0.0, x_start=0.0)  # its leaves are replaced by each member's
-    sim = make_simulator(template, RRT10, duration, sample_rate, Solver(dt=dt, stages=stages), t_start=t_start)
-
-    def member(p, qc, w, tan_beta, dwdx, rig):
-        tr = sim(p, qc, EffectiveRoad(x0=x0, dx=dx, w=w, tan_beta=tan_beta, dwdx=dwdx), rig)
-        return tr.az_axle, tr.Fz_road, tr.ok
-
-    return jax.jit(jax.vmap(member))
 
 
 def van_tyre():
@@ -702,9 +594,29 @@ def _cases(cases: Sequence[Case], time_scale: float) -> list[Case]:
     return [dataclasses.replace(c, duration=c.duration * time_scale) for c in cases]
 
 
+def rrt10_builds(cases: Sequence[Case], duration: float, sample_rate: float, dt: float, stages: int) -> list:
+    """One RRT10 build per case (`RigidRingModel.build_alike`, the van tyre on the quarter car, a flat road,
+    the case's speed, the common `duration`), all sharing one solver: RKC2 at `dt` with `stages`, integrated
+    from `QUIET_MARGIN` before the first contact (`T_CONTACT`). A member of the study is such a build with its
+    own road, start position and quarter car (leaves) and solves with its own tyre (`model.solve_stacked`)."""
+    from ..models.rigid_ring.roads import QUIET_MARGIN
+
+    _, load = van_tyre()
+    with tempfile.TemporaryDirectory() as folder:  # the quarter-car rig needs a quarter car: the nominal corner
+        corner = os.path.join(folder, "van_front_corner.toml")
+        with open(corner, "w", encoding="utf-8") as fh:
+            fh.write("".join(f"{k} = {v!r}\n" for k, v in NOMINAL_CORNER.to_dict().items()))
+        scns = [Scenario(model="rrt10", tyre=TYRE, rig="quarter-car", road="flat", speed_kmh=c.speed_kmh,
+                         max_speed_kmh=c.speed_kmh, load=load, duration=duration, sample_rate=sample_rate, dt=dt,
+                         params_file=corner) for c in cases]
+        return get_model("rrt10").build_alike(scns, spec=Solver(dt=dt, stages=stages),
+                                              t_start=T_CONTACT - QUIET_MARGIN)
+
+
 def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, time_scale: float = 1.0,
                   sample_rate: float = DEFAULT_SAMPLE_RATE, dt: float | None = None) -> dict:
-    """RRT10: every (assumption set, case) pair as one vmapped call. Returns arrays and per-member metadata.
+    """RRT10: every (assumption set, case) pair as one vmapped solve (`rrt10_builds`, `model.stacked_solve`)
+    split over the JAX devices (`sharding.shard_batch`). Returns arrays and per-member metadata.
 
     `time_scale` shortens every duration (tests); the physics is the same.
     """
@@ -755,33 +667,39 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
         e = longest[key]
         longest_tabs[:, k, :e.n] = np.stack([np.asarray(e.w), np.asarray(e.tan_beta), np.asarray(e.dwdx)])
     M = len(members)
-    Mp = _pad_members(M)
     rows = np.asarray([keys.index((ri, cases[ci].depth)) for si, ci, ri, _ in members], dtype=np.int32)
     ends = np.asarray([np.searchsorted(grid, cr.x_cut, side="right") for *_, cr in members], dtype=np.int32)
-    tables = np.zeros((3, Mp, n_samples))
+    tables = np.zeros((3, M, n_samples))
     for m, (r, i) in enumerate(zip(rows, ends)):
         tables[:, m, :i] = longest_tabs[:, r, :i]
-    tables[:, M:] = tables[:, M - 1:M]
-    tables = tuple(jnp.asarray(t) for t in tables)
     del longest_tabs
     t_env = time.perf_counter() - t0
 
-    pb = _stack([tyres_[si] for si, *_ in members], Mp)
-    qcs = [sets[si].corner() for si, *_ in members]
-    qc = _stack(qcs, Mp)
-    rig = QuarterCar(speed=jnp.asarray(_take_pad(np.array([cases[ci].speed for _, ci, _, _ in members]), Mp)),
-                     load=jnp.asarray(_take_pad(np.array([(q.m_body + q.m_unsprung) * G for q in qcs]), Mp)),
-                     x_start=jnp.asarray(_take_pad(np.array([cr.x_start for *_, cr in members]), Mp)),
-                     z_road0=jnp.zeros(Mp))
-    t_start = T_CONTACT - QUIET_MARGIN
-    f = batch_simulator(float(duration), float(sample_rate), float(dt), float(t_start), x0, dx, stages)
-    args = _shard((pb, qc, *tables, rig), Mp)
+    # the members: a build of the case with the member's road, start and quarter car, solved with its tyre
+    builds = rrt10_builds(cases, float(duration), float(sample_rate), float(dt), stages)
+    qcs = [a.corner() for a in sets]
+    alike = []
+    for m, (si, ci, _, cr) in enumerate(members):
+        b, q = builds[ci], qcs[si]
+        road = EffectiveRoad(x0=x0, dx=dx, w=tables[0, m], tan_beta=tables[1, m], dwdx=tables[2, m])
+        rig = dataclasses.replace(b.rig, load=(q.m_body + q.m_unsprung) * G, x_start=cr.x_start)
+        alike.append(dataclasses.replace(b, road=road, rig=rig, extra=q))
+    Mp = padded_size(M)  # a multiple of the device count: the pad repeats the last member
+    solve, leaves = stacked_solve(alike + [alike[-1]] * (Mp - M))
+    params = _stacked([tyres_[si] for si, *_ in members] + [tyres_[members[-1][0]]] * (Mp - M))
+    del alike, tables
+
+    def outputs(ls, pp):
+        tr = solve(ls, pp)
+        return tr.az_axle, tr.Fz_road, tr.ok
+
+    args, _ = shard_batch((leaves, params))
+    del leaves
     t1 = time.perf_counter()
-    compiled = f.lower(*args).compile()
+    compiled = jax.jit(outputs).lower(*args).compile()
     t2 = time.perf_counter()
-    az, fz_road, ok = jax.block_until_ready(compiled(*args))
+    az, fz_road, ok = unshard(jax.block_until_ready(compiled(*args)), M)
     t3 = time.perf_counter()
-    az, fz_road, ok = np.asarray(az)[:M], np.asarray(fz_road)[:M], np.asarray(ok)[:M]
     ts = np.linspace(0.0, duration, az.shape[1])
     S, C = len(sets), len(cases)
     metrics = {k: np.empty((S, C)) for k in METRICS}
@@ -804,7 +722,7 @@ def simulate_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, ti
         "fz_road": fz_road.reshape(S, C, -1), "ok": ok.reshape(S, C),
         "crossings": [[members[si * C + ci][3] for ci in range(C)] for si in range(S)],
         "metrics": metrics, "peak": metrics["peak"], "rms": metrics["rms"], "airborne_s": lift,
-        "members": M, "road_tables": tuple(tables[0].shape), "n_envelopes": len(longest),
+        "members": M, "road_tables": (Mp, n_samples), "n_envelopes": len(longest),
         "n_road_sets": len(road_keys), "devices": len(jax.devices()),
         "envelope_s": t_env, "compile_s": t2 - t1, "run_s": t3 - t2, "metrics_s": t5 - t4,
     }
@@ -824,93 +742,65 @@ def flex_van(n_seg: int = FLEX_SEGMENTS, n_blocks: int = FLEX_BLOCKS):
     return flexring_tyre(TYRE, n_seg, n_blocks)
 
 
-def block_pitch(pf) -> float:
-    """Length (m) of one tread block's footprint: the belt's circumference over all blocks."""
-    return 2.0 * math.pi * float(pf.r_belt) / (pf.n_seg * pf.n_blocks)
+def flex_rig(pf, qc: QuarterCarParams, speed: float, x_start: float):
+    """The flexible ring's quarter car `qc` at `speed` (m/s) from rim position `x_start` (m) on flat road
+    (`flexring.scenario.quarter_car_spec`: the rim carries the unsprung mass less the belt) as a `FlexRig`."""
+    from ..models.flexring.integrator import FlexRig
+    from ..models.flexring.scenario import quarter_car_spec
+
+    spec, load = quarter_car_spec(pf, qc, speed)
+    return FlexRig(True, spec.speed, spec.m_rim, spec.m_body, spec.k_susp, spec.c_susp, load, x_start, 0.0)
 
 
-@functools.lru_cache(maxsize=16)
-def flex_batch_simulator(n_seg: int, n_blocks: int, duration: float, sample_rate: float, dt: float,
-                         x0: float, dx: float):
-    """Jitted `f(pf, z, q0, qd0, rig) -> (az_rim, Fz_road, az_body, ok)`, vmapped over members (the flexible ring).
-
-    One `flexring_sim.make_flex_simulator`; each member's ring (`FlexRingParams`), block road heights `z`
-    (a `ContactRoad` on the grid `x0 + i dx`, row m), start `q0, qd0` and rig (`flexring_sim.FlexRig`:
-    speed, masses, suspension) are traced leaves.
-    """
-    from ..models.flexring.integrator import RigSpec, make_flex_simulator
+def cut_block_roads(road, n_grooves: Sequence[int], period: float) -> list:
+    """The block road `road` (`flexring.scenario.contact_road` of the longest strip) once per entry of
+    `n_grooves`, flat (0) beyond the middle of the land after its last groove, as `shorter_strip` cuts the
+    cams' road (the block's footprint, 4 mm, never reaches the land's middle, so each is the block road of
+    its own strip)."""
     from ..models.flexring.equations import ContactRoad
 
-    template = flex_van(n_seg, n_blocks)  # only its shape (coordinates) is used
-    sim = make_flex_simulator(template, RigSpec(True, 1.0, 1.0, 1.0, 0.0, 0.0), duration, sample_rate, dt)
-
-    def member(pf, z, q0, qd0, rig):
-        outs, _ = sim(pf, ContactRoad(x0, dx, z), q0, qd0, rig)
-        ok = jnp.all(jnp.isfinite(outs.Fz)) & jnp.all(jnp.abs(outs.Fz) < MAX_FORCE)
-        return outs.az_rim, outs.Fz_road, outs.az_body, ok
-
-    f = jax.jit(jax.vmap(member))
-    f.dt = sim.dt
-    return f
-
-
-def flex_step(pf, load: float, sample_rate: float) -> tuple[float, float]:
-    """(dt, limit): the library's step rule (`flexring_sim.stable_step`, 0.8 of the linear stability limit
-    at the static state on a flat road, dividing the output interval) and that limit (s)."""
-    from ..models.flexring.integrator import stable_step
-    from ..models.flexring.static import longest_step, static_solve
-    from ..models.flexring.tyres import flat_road
-
-    road = flat_road()
-    q0, _ = static_solve(pf, road, load)
-    limit, _ = longest_step(pf, road, q0)
-    return stable_step(limit, sample_rate), limit
-
-
-def flex_start(pf, load: float, speed: float, x_start: float):
-    """Steady-rolling start (`q0, qd0`) at rim position `x_start` on the flat lead-in: the static shape under
-    `load` at the spin speed / r_belt (`flexring_static.static_solve` on a flat road at x = 0, moved to
-    `x_start`), nodes moving along it (`flexring_sim.rolling_start`)."""
-    from ..models.flexring.integrator import rolling_start
-    from ..models.flexring.equations import RIM_X
-    from ..models.flexring.static import static_solve
-    from ..models.flexring.tyres import flat_road
-
-    spin = speed / float(pf.r_belt)
-    q0, _ = static_solve(pf, flat_road(), load, x_r=0.0, spin=spin)
-    q0 = q0.at[: 2 * pf.n_seg: 2].add(x_start).at[RIM_X].add(x_start)
-    return q0, rolling_start(pf, q0, speed, spin)
-
-
-def flex_roads(depth: float, n_grooves: Sequence[int], period: float, pitch: float,
-               dx: float = DEFAULT_DX) -> tuple[float, np.ndarray]:
-    """`(x0, z)`: the block road (`flexring_scenario.contact_road`: the milled profile averaged over one block's
-    footprint `pitch`) of the longest strip, one row per entry of `n_grooves` cut (flat, 0) beyond the middle
-    of the land after its last groove, as `shorter_strip` does for the cams (the footprint, 4 mm, never
-    reaches the land's middle, so each row is the block road of its own strip)."""
-    from ..models.flexring.scenario import contact_road
-
-    prof = strip_profile(depth, max(n_grooves), period, dx)
-    road = contact_road(prof, pitch)
     z = np.asarray(road.z)
     x = float(road.x0) + float(road.dx) * np.arange(z.size)
-    rows = np.zeros((len(n_grooves), z.size))
-    for k, n in enumerate(n_grooves):
+    out = []
+    for n in n_grooves:
+        row = np.zeros(z.size)
         i = int(np.searchsorted(x, float(groove_centres(n, period)[-1] + period / 2.0), side="right"))
-        rows[k, :i] = z[:i]
-    return float(road.x0), rows
+        row[:i] = z[:i]
+        out.append(ContactRoad(float(road.x0), float(road.dx), row))
+    return out
+
+
+def flex_batch(rings, rigs, roads, shapes, duration: float, sample_rate: float, dt: float):
+    """The flexible ring's members as one `FlexBatch` (`models.flexring.batch.build_batch`) of a build of
+    `duration` (the van's ring on a flat road at the common step `dt`, `jaxtyre.build`): each member's ring,
+    quarter car (`FlexRig`), road (`ContactRoad`, one grid) and static shape (`static_solve` at rim position
+    0 on a flat road, moved to its start); every parameter leaf stacked, the members padded to a multiple
+    of the device count."""
+    from ..models.flexring.batch import build_batch
+
+    pf = rings[0]
+    b = build(Scenario(model="flexring", tyre=TYRE, road="flat", speed_kmh=ms_to_kmh(float(rigs[0].speed)),
+                       load=float(rigs[0].load), duration=duration, sample_rate=sample_rate, dt=dt,
+                       segments=pf.n_seg, blocks=pf.n_blocks))
+    return build_batch(b, params=list(rings), rigs=list(rigs), roads=list(roads), shapes=list(shapes), dt=b.dt,
+                       pad=True, shared_params=False)
 
 
 def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASES, time_scale: float = 1.0,
                        sample_rate: float = DEFAULT_SAMPLE_RATE, n_seg: int = FLEX_SEGMENTS,
                        n_blocks: int = FLEX_BLOCKS, dt: float | None = None, dt_factor: float = 1.0) -> dict:
-    """The flexible ring: every (assumption set, case) pair, one vmapped call per seed duration.
+    """The flexible ring: every (assumption set, case) pair, one batch (`flex_batch`) per seed duration.
 
     The windows are `crossing`'s with the RRT10 tyre's `a_half` (the flexible ring is calibrated to that
     contact length), so both models are evaluated over the same time. `dt` default: the smallest of the
-    sets' `flex_step` x `dt_factor` (rounded to divide the output interval).
+    sets' stable steps (`static_and_step` on a flat road, `stable_step`) x `dt_factor` (rounded to divide
+    the output interval).
     """
-    from ..models.flexring.integrator import FlexRig
+    from ..models.flexring.integrator import stable_step
+    from ..models.flexring.params import block_pitch
+    from ..models.flexring.scenario import contact_road
+    from ..models.flexring.static import static_and_step, static_solve
+    from ..models.flexring.tyres import flat_road
 
     p, _ = van_tyre()
     a_half = float(p.a_half)
@@ -918,81 +808,72 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
     rings = [a.flex_tyre(base) for a in sets]
     cases = _cases(cases, time_scale)
     dx = DEFAULT_DX
-    pitch = block_pitch(base)
+    pitch = float(block_pitch(base))
     t0 = time.perf_counter()
-    # loads: the rim carries the unsprung mass less the belt, the belt's weight is on its own nodes
-    m_rims = [a.m_unsprung - float(base.belt_mass) for a in sets]
-    if min(m_rims) <= 0:
-        raise ValueError(f"m_unsprung must exceed the belt mass ({float(base.belt_mass):g} kg)")
-    loads = [(mr + (CORNER_MASS - a.m_unsprung)) * G for mr, a in zip(m_rims, sets)]
+    corners = [a.corner() for a in sets]
+    # the static loads (the rim carries the unsprung mass less the belt, the belt's weight is on its own nodes)
+    loads = [float(flex_rig(base, q, 0.0, 0.0).load) for q in corners]
     if dt is None:
         steps = {}
         for si, a in enumerate(sets):
             key = (a.k_contact_factor, round(loads[si], 9))
             if key not in steps:
-                steps[key] = flex_step(rings[si], loads[si], sample_rate)
+                limit_ = static_and_step(rings[si], flat_road(), loads[si], 0.0, 0.0)[2]
+                steps[key] = (stable_step(limit_, sample_rate), limit_)
         limit = min(v[1] for v in steps.values())
         dt_max = min(v[0] for v in steps.values()) * dt_factor
     else:
         limit, dt_max = float("nan"), dt
     t_step = time.perf_counter() - t0
-    # members, their starts (one static solve per ring, load and speed) and roads
+    # members and their static shapes (one static solve per ring, load and speed, at x = 0 on flat road)
     members = []
-    starts = {}
+    shapes = {}
     for si, a in enumerate(sets):
         for ci, c in enumerate(cases):
             cr = crossing(c, a.period, a_half)
             key = (a.k_contact_factor, round(loads[si], 9), c.speed_kmh)
-            if key not in starts:
-                starts[key] = flex_start(rings[si], loads[si], c.speed, 0.0)
+            if key not in shapes:
+                shapes[key] = static_solve(rings[si], flat_road(), loads[si], x_r=0.0,
+                                           spin=c.speed / float(rings[si].r_belt))[0]
             members.append((si, ci, cr, key))
     t_static = time.perf_counter() - t0 - t_step
-    road_rows = {}
+    roads = {}  # member -> its block road, the longest strip of its (period, depth) cut after its grooves
     x0 = None
     for period in sorted({a.period for a in sets}):
         for d in sorted({c.depth for c in cases}):
             ms = [m for m, (si, ci, _, _) in enumerate(members) if sets[si].period == period and cases[ci].depth == d]
-            x0_, rows = flex_roads(d, [members[m][2].n_grooves for m in ms], period, pitch, dx)
-            x0 = x0_ if x0 is None else x0
-            assert abs(x0_ - x0) < 1e-9 * dx
-            for m, row in zip(ms, rows):
-                road_rows[m] = row
-    n_z = max(r.size for r in road_rows.values())
+            grooves = [members[m][2].n_grooves for m in ms]
+            longest = contact_road(strip_profile(d, max(grooves), period, dx), pitch)
+            x0 = float(longest.x0) if x0 is None else x0
+            assert abs(float(longest.x0) - x0) < 1e-9 * dx and float(longest.dx) == dx
+            for m, r in zip(ms, cut_block_roads(longest, grooves, period)):
+                roads[m] = r
+    n_z = max(r.z.size for r in roads.values())
+    for m, r in roads.items():  # one grid: every road extended (flat) to the longest
+        roads[m] = r._replace(x0=x0, z=np.concatenate([r.z, np.zeros(n_z - r.z.size)]))
     t_road = time.perf_counter() - t0 - t_step - t_static
     S, C = len(sets), len(cases)
     metrics = {k: np.full((S, C), np.nan) for k in METRICS}
     lift = np.full((S, C), np.nan)
     ok_all = np.zeros((S, C), dtype=bool)
     az_out, azb_out, t_out = {}, {}, {}
-    compile_s = run_s = metrics_s = 0.0
-    dt_used = None
+    build_s = compile_s = run_s = metrics_s = 0.0
+    dt_used, devices = None, 1
     for T in sorted({c.duration for c in cases}):
-        ms = [m for m, (_, ci, _, _) in enumerate(members) if cases[ci].duration == T]
-        M, Mp = len(ms), _pad_members(len(ms))
-        f = flex_batch_simulator(n_seg, n_blocks, float(T), float(sample_rate), float(dt_max), float(x0), float(dx))
-        dt_used = f.dt
-        z = np.zeros((Mp, n_z))
-        for j, m in enumerate(ms):
-            z[j, :road_rows[m].size] = road_rows[m]
-        z[M:] = z[M - 1]
-        q0 = _take_pad(np.stack([np.asarray(starts[members[m][3]][0]) for m in ms]), Mp)
-        qd0 = _take_pad(np.stack([np.asarray(starts[members[m][3]][1]) for m in ms]), Mp)
-        x_st = _take_pad(np.array([members[m][2].x_start for m in ms]), Mp)
-        q0[:, : 2 * n_seg: 2] += x_st[:, None]  # the start moved from x = 0 to the member's x_start
-        q0[:, -4] += x_st  # RIM_X
-        sm = [sets[members[m][0]] for m in ms]
-        rig = FlexRig(True, *(jnp.asarray(_take_pad(np.asarray(v, dtype=float), Mp)) for v in (
-            [cases[members[m][1]].speed for m in ms], [m_rims[members[m][0]] for m in ms],
-            [CORNER_MASS - a.m_unsprung for a in sm], [a.k_susp for a in sm], [a.c_susp for a in sm],
-            [loads[members[m][0]] for m in ms], x_st[:M], np.zeros(M))))
-        pb = _stack([rings[members[m][0]] for m in ms], Mp)
-        args = _shard((pb, jnp.asarray(z), jnp.asarray(q0), jnp.asarray(qd0), rig), Mp)
         t1 = time.perf_counter()
-        compiled = f.lower(*args).compile()
+        ms = [m for m, (_, ci, _, _) in enumerate(members) if cases[ci].duration == T]
+        fb = flex_batch([rings[members[m][0]] for m in ms],
+                        [flex_rig(base, corners[members[m][0]], cases[members[m][1]].speed, members[m][2].x_start)
+                         for m in ms],
+                        [roads[m] for m in ms], [shapes[members[m][3]] for m in ms], float(T), float(sample_rate),
+                        float(dt_max))
+        dt_used, devices = fb.dt, fb.devices
         t2 = time.perf_counter()
-        az, fz, az_b, ok = jax.block_until_ready(compiled(*args))
+        fb.run.lower(fb.params, fb.rig, fb.road, fb.start.q0, fb.start.qd0).compile()  # fills run's cache
         t3 = time.perf_counter()
-        az, fz, az_b, ok = np.asarray(az)[:M], np.asarray(fz)[:M], np.asarray(az_b)[:M], np.asarray(ok)[:M]
+        tr = unshard(jax.block_until_ready(fb()), len(ms))
+        t4 = time.perf_counter()
+        az, fz, az_b, ok = tr.az_axle, tr.Fz_road, tr.az_body, tr.ok
         ts = np.linspace(0.0, T, az.shape[1])
         met = window_metrics(az, ts, [members[m][2] for m in ms], sample_rate)
         for j, m in enumerate(ms):
@@ -1003,17 +884,18 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
             lift[si, ci] = np.count_nonzero(fz[j, win] <= 0.0) / sample_rate
             ok_all[si, ci] = ok[j]
             az_out[si, ci], azb_out[si, ci], t_out[si, ci] = az[j], az_b[j], ts
-        compile_s += t2 - t1
-        run_s += t3 - t2
-        metrics_s += time.perf_counter() - t3
+        build_s += t2 - t1
+        compile_s += t3 - t2
+        run_s += t4 - t3
+        metrics_s += time.perf_counter() - t4
     return {
         "params": base, "n_seg": n_seg, "n_blocks": n_blocks, "dt": dt_used, "dt_limit": limit,
         "block_pitch_m": pitch, "cases": cases, "sets": list(sets), "sample_rate": sample_rate,
         "metrics": metrics, "peak": metrics["peak"], "rms": metrics["rms"], "airborne_s": lift, "ok": ok_all,
         "az": az_out, "az_body": azb_out, "t": t_out, "crossings": [[members[si * C + ci][2] for ci in range(C)] for si in range(S)],
-        "members": len(members), "static_solves": len(starts), "devices": len(jax.devices()),
-        "step_s": t_step, "static_s": t_static, "road_s": t_road, "compile_s": compile_s, "run_s": run_s,
-        "metrics_s": metrics_s,
+        "members": len(members), "static_solves": len(shapes), "devices": devices,
+        "step_s": t_step, "static_s": t_static, "road_s": t_road, "build_s": build_s, "compile_s": compile_s,
+        "run_s": run_s, "metrics_s": metrics_s,
     }
 
 
@@ -1094,7 +976,7 @@ def _assumptions_record(p, dt, rate, flex: dict | None) -> dict:
                               "reason": "2 zeta sqrt(k_susp m_body)"}
     rec["derived_check"] = {"ride_frequency_hz": ride_frequency(q), "damping_ratio": damping_ratio(q),
                             "wheel_hop_hz": wheel_hop_frequency(q),
-                            "rim_body_kg": q.m_unsprung - float(p.m_ring + p.m_tread)}
+                            "rim_body_kg": float(QuarterCar.rim_mass(p, q))}
     rec["entry_transient"] = entry_transient(q)
     rec["groove"] = {"shape": "circular segment of the milling drum, R = (w^2/4 + d^2) / (2 d)",
                      "width_m": GROOVE_WIDTH, "depths_mm": list(DEPTHS_MM),
@@ -1126,7 +1008,7 @@ def _assumptions_record(p, dt, rate, flex: dict | None) -> dict:
     if flex is not None:
         from ..models.flexring.integrator import SCHEME_KINDS, SCHEMES
 
-        rec["integration"]["flexring"] = {"solver": SCHEME_KINDS[SCHEMES[0]] + " (flexring_sim)",
+        rec["integration"]["flexring"] = {"solver": SCHEME_KINDS[SCHEMES[0]] + " (flexring.integrator)",
                                           "dt_s": flex["dt"], "stability_limit_s": flex["dt_limit"]}
     return rec
 
@@ -1322,7 +1204,8 @@ def write_results(out_dir: str, res: dict, uncertainty: bool, time_scale: float 
         write_json(os.path.join(out_dir, "convergence.json"), conv)
     timing = {"rrt10": {k: rr[k] for k in ("envelope_s", "compile_s", "run_s", "metrics_s")}}
     if fx is not None:
-        timing["flexring"] = {k: fx[k] for k in ("step_s", "static_s", "road_s", "compile_s", "run_s", "metrics_s")}
+        timing["flexring"] = {k: fx[k] for k in ("step_s", "static_s", "road_s", "build_s", "compile_s", "run_s",
+                                                 "metrics_s")}
     summary = {
         "experiment": "rumble-strips",
         "blind": ("predicted from physics and the stated vehicle/tyre data only (tyres.md section 3, scenarios.md); "
@@ -1346,8 +1229,9 @@ def write_results(out_dir: str, res: dict, uncertainty: bool, time_scale: float 
                                "groove]: without the entry transient and the exit"},
         "durations_s": {"10-30 km/h": 3.0, "30-50 km/h": 2.0, "50-70 km/h": 1.5, ">70 km/h": 1.2,
                         "time_scale": time_scale},
-        "batching": {"rrt10": {"method": "one jax.vmap call over (assumption set x case) of simulate.make_simulator "
-                                         "on rigs.QuarterCar; common duration, each case over its own window",
+        "batching": {"rrt10": {"method": "one vmapped solve over (assumption set x case) of RigidRingModel.build_alike's "
+                                         "shared solver (model.stacked_solve) on rigs.QuarterCar; road, start, quarter "
+                                         "car and tyre per member; common duration, each case over its own window",
                                "members": rr["members"], "assumption_sets": len(rr["sets"]),
                                "envelopes": rr["n_envelopes"], "road_tables": list(rr["road_tables"]),
                                "devices": rr["devices"], "all_ok": bool(rr["ok"].all())}},
@@ -1359,8 +1243,8 @@ def write_results(out_dir: str, res: dict, uncertainty: bool, time_scale: float 
     }
     if fx is not None:
         summary["batching"]["flexring"] = {
-            "method": "one jax.vmap call per seed duration over (assumption set x case) of "
-                      "flexring_sim.make_flex_simulator; tyre, block road, start and FlexRig are per-member leaves",
+            "method": "one models.flexring.batch.build_batch per seed duration over (assumption set x case); "
+                      "ring, block road, static shape and FlexRig per member",
             "members": fx["members"], "assumption_sets": len(fx["sets"]), "static_solves": fx["static_solves"],
             "devices": fx["devices"], "all_ok": bool(fx["ok"].all())}
     if conv is not None:

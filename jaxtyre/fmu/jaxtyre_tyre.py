@@ -87,9 +87,9 @@ class JaxtyreTyre(Fmi2Slave):
 
     def exit_initialization_mode(self):
         from ..models.rigid_ring import cosim
-        from ..scenario import Scenario, check_common
-        from ..models.rigid_ring.roads import build_road
         from ..models.rigid_ring.load import load_tyre
+        from ..models.rigid_ring.roads import build_road
+        from ..scenario import Scenario, check_common
 
         v = float(self.vx)
         scn = Scenario(model=self.model, tyre=self.tyre, rig="fixed-axle", road=self.road,

@@ -50,9 +50,11 @@ import re
 from pathlib import Path
 
 import numpy as np
+
+from ..road import profiles
 from ._lines import fail as _fail
-from ._lines import read_bytes
 from ._lines import number as _number_rule
+from ._lines import read_bytes
 
 #: Keys of `$ROAD_CRG` (upper case; the file's are compared case-insensitively).
 ROAD_CRG_KEYS = frozenset(
@@ -456,8 +458,6 @@ def read_crg(path, v: float = 0.0, dx: float | None = None):
     Resampled by `road.sampled` onto a uniform grid from the first u (default spacing
     `min(0.5 mm, increment)`). Raises `ValueError` naming the file, line and rule.
     """
-    from ..road import profiles
-
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ValueError(f"crg_v = {v!r} must be a finite number (m)")
     d = parse(path)

@@ -31,6 +31,8 @@ import re
 from pathlib import Path
 
 import numpy as np
+
+from ..road import profiles
 from ._lines import NUMBER as _NUM
 from ._lines import fail as _fail
 
@@ -231,8 +233,6 @@ def read_rdf(path, min_length: float = 0.0, dx: float | None = None):
     is built with (a POLY_LINE road is as long as its data). Raises `ValueError` naming the
     file, line and rule.
     """
-    from ..road import profiles
-
     doc = TeimOrbit(path)
     path = doc.path
     for section in doc.keys:
@@ -306,8 +306,6 @@ def read_rdf(path, min_length: float = 0.0, dx: float | None = None):
 
 
 def _poly_line(doc: TeimOrbit, L: float, offset: float, dx):
-    from ..road import profiles
-
     path = doc.path
     if "XZ_DATA" not in doc.subs["PARAMETERS"]:
         raise _fail(path, doc.section_line["PARAMETERS"], "ROAD_TYPE = 'POLY_LINE' needs an (XZ_DATA) sub-block")

@@ -39,6 +39,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Optional
 
+from .results import atomic_path
+
 # --------------------------------------------------------------------------
 # units
 # --------------------------------------------------------------------------
@@ -486,8 +488,6 @@ def rigid_ring_facts(tir: TirFile, fields=tuple(FACT_SECTIONS)) -> dict:
 
 def write_tir(path, data: bytes) -> None:
     """Write `data` to `path` atomically (a temporary file beside it, then a rename)."""
-    from .results import atomic_path
-
     with atomic_path(os.fspath(path)) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(data)

@@ -59,10 +59,12 @@ import re
 from pathlib import Path
 
 import numpy as np
+
 from ._lines import NUMBER as _NUM
 from ._lines import fail as _fail
-from ._lines import read_bytes
 from ._lines import number as _number_rule
+from ._lines import read_bytes
+from .results import atomic_write
 
 KEYWORDS = ("HEADER", "COMMENTS", "CONSTANTS", "MEASURCHANNELS", "MEASURDATA", "END")
 
@@ -478,6 +480,4 @@ def tydex_text(cols: dict, speed_kmh=None, load=None, measid="jaxtyre", comments
 
 def write_tydex(path, cols: dict, speed_kmh=None, load=None, measid="jaxtyre", comments=()) -> None:
     """Write `cols` as a TYDEX file at `path` (a temporary file renamed onto it)."""
-    from .results import atomic_write
-
     atomic_write(str(path), tydex_text(cols, speed_kmh, load, measid, comments))

@@ -11,8 +11,19 @@ w, tan_beta, dwdx = eff(x)                            # at the tread mass's x (m
 from .envelope import EffectiveRoad, basic_curve_step, cam_height, envelope
 from .grid import interp_uniform
 from .profiles import (
-    BUILDERS, DEFAULT_DX, Profile, build, bump, cleat, flat, from_csv, groove_height, groove_radius, rumble,
-    sampled, step
+    BUILDERS,
+    DEFAULT_DX,
+    Profile,
+    build,
+    bump,
+    cleat,
+    flat,
+    from_csv,
+    groove_height,
+    groove_radius,
+    rumble,
+    sampled,
+    step,
 )
 
 __all__ = [

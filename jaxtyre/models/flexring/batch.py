@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...constants import kmh_to_ms, ms_to_kmh
-from ...sharding import devices_for, mesh_shardings, pad_batch, padded_size
+from ...sharding import devices_for, mesh_shardings, padded_size
 from ...trace import Trace
 
 

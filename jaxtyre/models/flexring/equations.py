@@ -56,17 +56,16 @@ along $x$ (the road's mean tangent; obstacles are low against the radius).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ...constants import G  # m/s^2 (re-exported: other modules import it from here)
-from ...road.drum import sag_curvature, sag_slope
+from ...constants import G  # noqa: F401 (m/s^2, re-exported: other modules import it from here)
 from ...fastmath import atan2
+from ...road.drum import sag_curvature, sag_slope
 from ...road.grid import interp_uniform
 from .params import MU_P_MAX, MU_P_MIN, MU_P_SLOPE, MU_V_DROP, MU_V_REF, FlexRingParams
 

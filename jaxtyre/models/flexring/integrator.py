@@ -55,14 +55,28 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ...rigs import suspension_energy, suspension_force
+from ...trace import MAX_FORCE, Trace, sample_times
 from .equations import (
-    BODY_Z, RIM_THETA, RIM_X, RIM_Z, G, from_soa, gravity_mask, masses, n_coords, WindowTips, nodes, potential,
-    strains, to_soa, tyre_forces_window, window_tips
+    BODY_Z,
+    RIM_THETA,
+    RIM_X,
+    RIM_Z,
+    G,
+    WindowTips,
+    from_soa,
+    gravity_mask,
+    masses,
+    n_coords,
+    nodes,
+    potential,
+    strains,
+    to_soa,
+    tyre_forces_window,
+    window_tips,
 )
 from .extension import extension_forces, extension_solve, green
 from .params import FlexRingParams
-from ...rigs import suspension_energy, suspension_force
-from ...trace import MAX_FORCE, Trace, sample_times
 
 STEP_SAFETY = 0.8  # of the longest stable step at the static state (the contact stiffens at the obstacle)
 SCHEMES = ("imex", "verlet")  # the module docstring's; the first is the default

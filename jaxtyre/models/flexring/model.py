@@ -33,9 +33,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ... import road as roads
+from ...io.tir import is_tir
 from ...model import AbstractTyreModel, Built
-from .equations import RIM_X
-from ...trace import Trace
+from ...trace import Trace, sample_times
+from ..rigid_ring.load import load_tyre
+from ..rigid_ring.roads import speed_range
+from ..rigid_ring.tyres import TYRE_NAMES
+from .equations import RIM_THETA, RIM_X, circle
+from .integrator import SCHEME_KINDS, FlexRig, rolling_start, rolling_start_jit, stable_step, to_trace
+from .params import block_pitch
+from .scenario import build_flex, contact_road
+from .static import (
+    _damping,
+    _pack,
+    _stiffness,
+    far_road,
+    newton_jit,
+    newton_loop,
+    state_of,
+    static_and_step,
+    static_residual,
+    unknowns,
+)
+from .tyres import flexring_tyre
 
 NEWTON_ITERS = 12  # at most this many traced Newton iterations of the start (from the build's shape)
 NEWTON_TIGHT = 1e-10  # of the load: they stop once the residual is below it
@@ -71,9 +92,6 @@ class FlexStart(eqx.Module):
 def _guess(p, rig, guess):
     """The start's unknowns y = (X flat, z_r) from `guess` (a solved state), translated to the rig's
     start position; its rim angle (0 from a build; `static_solve(theta=)` turns the belt)."""
-    from .equations import RIM_THETA
-    from .static import unknowns
-
     n = 2 * p.n_seg
     y = unknowns(p, guess)
     y = y.at[0:n:2].add(rig.x_start - guess[RIM_X])
@@ -85,8 +103,6 @@ _guess_jit = jax.jit(_guess)
 
 def _traced_start(p, road, rig, guess):
     """Steady-rolling start for traced parameters and rig (see the module docstring)."""
-    from .static import _pack, newton_loop, static_residual
-
     n = 2 * p.n_seg
     spin = rig.speed / p.r_belt
     x_r = rig.x_start
@@ -109,8 +125,6 @@ def _traced_start(p, road, rig, guess):
 
 def steady_start(p, road, rig, guess):
     """`(q0, qd0, converged)`: the steady-rolling shape and velocities for traced `p` and `rig`."""
-    from .integrator import rolling_start
-
     q0, converged = _traced_start(p, road, rig, guess)
     return q0, rolling_start(p, q0, rig.speed, rig.speed / p.r_belt), converged
 
@@ -122,9 +136,6 @@ def settled_start(p, road, rig, guess):
     own) and the final Newton step in NumPy; equal to `steady_start` to rounding. Also returns the
     static equations' residual and Jacobian at the last iterate (`flexring_static.stiffness_from`).
     """
-    from .integrator import rolling_start_jit
-    from .static import newton_jit, state_of
-
     f = jnp.float64
     spin = float(rig.speed) / p.r_belt
     load = float(rig.load)
@@ -142,8 +153,6 @@ def make_run(sim, ts):
     """`run(params, rig, road, q0, qd0) -> (Trace, q at each sample)`: `sim` (`make_flex_simulator`'s
     run) from the start `(q0, qd0)` on the output samples `ts` (s); the second stage of `make_solve`
     (and of `flexring_batch.split_run`)."""
-    from .integrator import to_trace
-
     def run(params, rig_, road, q0, qd0):
         outs, qs = sim(params, road, q0, qd0, rig_)
         return to_trace(outs, ts, q0), qs
@@ -171,11 +180,6 @@ class FlexRingModel(AbstractTyreModel):
     name: str = eqx.field(static=True, default="flexring")
 
     def default_params(self, scn):
-        from ...io.tir import is_tir
-        from ..rigid_ring.load import load_tyre
-        from ..rigid_ring.tyres import TYRE_NAMES
-        from .tyres import flexring_tyre
-
         if scn.tyre not in TYRE_NAMES and not is_tir(scn.tyre):
             raise ValueError(f"model = 'flexring' needs a built-in tyre ({', '.join(TYRE_NAMES)}) or an MF-Swift "
                              f"property file (.tir), not tyre = {scn.tyre!r}")
@@ -185,9 +189,6 @@ class FlexRingModel(AbstractTyreModel):
         return flexring_tyre(scn.tyre, scn.segments, scn.blocks), qc
 
     def road_for(self, scn, profile, params):
-        from .params import block_pitch
-        from .scenario import contact_road
-
         return contact_road(profile, block_pitch(params))
 
     def start(self, b: Built, params, rig):
@@ -197,9 +198,6 @@ class FlexRingModel(AbstractTyreModel):
     def stable_step(self, scn, params, rig, road) -> float:
         """`STEP_SAFETY` of the scheme's stability limit at the static state on `rig`, dividing the
         output interval (`build` takes it from its own static solve; this repeats that solve)."""
-        from .integrator import stable_step
-        from .static import static_and_step
-
         _, _, limit, _ = static_and_step(params, road, float(rig.load), float(rig.x_start),
                                          float(rig.speed) / params.r_belt, float(rig.z_road0))
         return stable_step(limit, scn.sample_rate) if scn.dt is None else float(scn.dt)
@@ -213,8 +211,6 @@ class FlexRingModel(AbstractTyreModel):
         return b.solver.solve(params, rig, b.road, b.extra)[0]
 
     def summary(self, b: Built) -> dict:
-        from .integrator import SCHEME_KINDS
-
         p, sv = b.params, b.solver
         return {"segments": p.n_seg, "blocks_per_segment": p.n_blocks,
                 "static": {"deflection_m": sv.static["deflection_m"], "contact_length_m": sv.contact_length_m,
@@ -236,11 +232,6 @@ class FlexRingModel(AbstractTyreModel):
                                         float(np.asarray(tr.t)[i]), title)}
 
     def build(self, scn) -> Built:
-        from ... import road as roads
-        from .scenario import build_flex
-        from .integrator import SCHEME_KINDS, FlexRig
-        from ..rigid_ring.roads import speed_range
-
         if scn.model != self.name:
             scn = dataclasses.replace(scn, model=self.name)
         if scn.drive() is not None:
@@ -268,17 +259,12 @@ class FlexRingModel(AbstractTyreModel):
                      float(sim.dt), 0.0, solver, info)
 
     def modes(self, b: Built) -> dict[str, list[dict]]:
-        from .static import _damping, _stiffness, far_road
-
         out = {}
         p = b.params
         for cond in ("unloaded", "loaded"):
             if cond == "loaded":
                 road, q = b.road, b.extra.q0
             else:
-                from .equations import circle
-                from .static import _pack
-
                 road, q = far_road(), _pack(p, circle(p, jnp.zeros(2)), 0.0, 0.0)
             out[cond] = belt_modes(p, np.asarray(_stiffness(p, road, q)), np.asarray(_damping(p, road, q)))
         return out
@@ -291,8 +277,6 @@ class FlexRingModel(AbstractTyreModel):
 
 
 def _sample_times(scn):
-    from ...trace import sample_times
-
     return sample_times(scn.duration, scn.sample_rate)
 
 

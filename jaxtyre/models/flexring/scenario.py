@@ -17,18 +17,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...constants import G
-from .integrator import SCHEME_KINDS, RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
+from ...io.tir import is_tir
+from ...scenario import MAX_STEPS, Scenario, _positive, check_common, check_samples
+from ...trace import sample_times, trace_columns, trace_features
+from ..rigid_ring.load import load_tyre
+from ..rigid_ring.roads import build_road
+from ..rigid_ring.tyres import TYRE_NAMES
 from .equations import ContactRoad, DrumContactRoad
+from .integrator import SCHEME_KINDS, RigSpec, make_flex_simulator, rolling_start_jit, stable_step, to_trace
 from .params import block_pitch
 from .static import contact_length, static_and_step
 from .tyres import flexring_tyre
-from ...scenario import MAX_STEPS, Scenario, _positive, check_common, check_samples
-from ..rigid_ring.roads import build_road
-from ..rigid_ring.load import load_tyre
-from ...trace import trace_columns, trace_features
-from ...trace import sample_times
-from ...io.tir import is_tir
-from ..rigid_ring.tyres import TYRE_NAMES
 
 
 def contact_road(profile, footprint: float, drum_radius: float | None = None) -> ContactRoad:

@@ -18,8 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .equations import RIM_THETA, RIM_X, RIM_Z, G, circle, n_coords, strains, tyre_forces
-from .params import FlexRingParams
+from .equations import RIM_THETA, RIM_X, RIM_Z, ContactRoad, G, circle, n_coords, strains, tyre_forces
+from .extension import extension_matrices
+from .integrator import check_scheme
+from .params import FlexRingParams, continuum, ring_frequencies
 
 MAX_NEWTON = 80
 
@@ -273,11 +275,8 @@ def longest_step(p: FlexRingParams, road, q, K=None, scheme: str = "imex") -> tu
     """
     K = np.asarray(_stiffness(p, road, q)) if K is None else np.asarray(K)
     C = np.asarray(_damping(p, road, q))
-    from .integrator import check_scheme  # lazily: flexring_sim imports this module's package
 
     if check_scheme(scheme) == "imex":
-        from .extension import extension_matrices
-
         K_ext, C_ext = extension_matrices(p, q)
         K, C = K - K_ext, C - C_ext
     return _step_limit(K, C, float(p.m_node))
@@ -299,8 +298,6 @@ def ring_modes(p: FlexRingParams, n_max: int = 3) -> list[dict]:
     sorted by their dominant Fourier order of the radial + tangential displacement; for each
     n <= `n_max` the lowest frequency (Hz; the n >= 1 modes come as cos/sin pairs).
     """
-    from .params import continuum, ring_frequencies
-
     road = far_road()
     q = _pack(p, circle(p, jnp.zeros(2)), 0.0, 0.0)
     n = 2 * p.n_seg
@@ -324,7 +321,5 @@ def ring_modes(p: FlexRingParams, n_max: int = 3) -> list[dict]:
 
 def far_road():
     """A road far below the tyre (no block touches it)."""
-    from .equations import ContactRoad
-
     return ContactRoad(-2.0, 1.0, jnp.full(5, -10.0))
 

@@ -37,8 +37,10 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from ...io.tir import is_tir
-from ..rigid_ring.tyres import FREY, REFERENCE_LOADS, TREADS, TYRE_NAMES, VAN, TreadFacts, tyre
+from ...io.tir import is_tir, read_tir
+from ..rigid_ring.tir import tno_facts, tyre_from_tir
+from ..rigid_ring.tyres import FREY, REFERENCE_LOADS, TNO, TREADS, TYRE_NAMES, VAN, TreadFacts, tno_tread, tyre
+from .calibrated import CALIBRATED
 from .equations import ContactRoad
 from .params import DEFAULT_BLOCKS, DEFAULT_SEGMENTS, FlexRingParams, from_tyre, vertical_stiffness
 from .static import contact_length, static_solve
@@ -63,10 +65,6 @@ def inflation(name: str) -> tuple[float, TreadFacts]:
 
 
 def _tir_inflation(path) -> tuple[float, TreadFacts]:
-    from ...io.tir import read_tir
-    from ..rigid_ring.tir import tno_facts
-    from ..rigid_ring.tyres import tno_tread
-
     t = read_tir(path)
     key = "INFLPRES" if t.has("OPERATING_CONDITIONS", "INFLPRES") else "NOMPRES"
     p = t.number("OPERATING_CONDITIONS", key)
@@ -78,8 +76,6 @@ def _tir_inflation(path) -> tuple[float, TreadFacts]:
 def _reference(name: str) -> tuple:
     """(rigid ring TyreParams, load) of tyre `name` at its reference load (a .tir: its FNOMIN)."""
     if is_tir(name):
-        from ..rigid_ring.tir import tno_facts, tyre_from_tir
-
         load = tno_facts(name).FNOMIN
         return tyre_from_tir(name, load), load
     return tyre(name, REFERENCE_LOADS[name]), REFERENCE_LOADS[name]
@@ -139,12 +135,7 @@ def calibrate(name: str, start=(0.3, 3.0), iters: int = 8, verbose: bool = False
 
 def flexring_tyre(name: str, n_seg: int = DEFAULT_SEGMENTS, n_blocks: int = DEFAULT_BLOCKS) -> FlexRingParams:
     """The flexible ring of built-in tyre `name` with the stored calibration."""
-    from .calibrated import CALIBRATED
-
     if is_tir(name):
-        from ..rigid_ring.tir import tno_facts
-        from ..rigid_ring.tyres import TNO
-
         f, infl = tno_facts(name), inflation(name)
         same = all(math.isclose(getattr(f, k), getattr(TNO, k), rel_tol=1e-12) for k in TNO.__dataclass_fields__) \
             and math.isclose(infl[0], inflation("tno_205_60r15")[0], rel_tol=1e-12)

@@ -121,6 +121,7 @@ from jax.flatten_util import ravel_pytree
 from .equations import MODELS, ROTATION, Couplings, RimMotion, TyreState, slip_ratio, static_state, tyre_rhs
 from .params import TyreParams
 from .simulate import DEFAULT_DT
+from .step import STABLE_LAMBDA_DT, fastest_rate
 
 __all__ = ["CosimState", "HostTyre", "Kinematics", "Outputs", "init", "make_stepper", "outputs", "stable_substep",
            "step"]
@@ -237,8 +238,6 @@ def stable_substep(params: TyreParams, load: float, model="rrt10") -> float:
     r"""The longest internal step (s) Tsit5 survives for this tyre at `load` (N), with the
     project's margin: $2.5 / |\lambda|_{max}$ of the linearised tyre (`scenario.fastest_rate`).
     Concrete parameters only (not under jit)."""
-    from .step import STABLE_LAMBDA_DT, fastest_rate
-
     return STABLE_LAMBDA_DT / fastest_rate(params, _couplings(model), float(load))
 
 

@@ -79,7 +79,7 @@ from typing import NamedTuple
 import equinox as eqx
 import jax.numpy as jnp
 
-from ...constants import G  # m/s^2 (re-exported: other modules import it from here)
+from ...constants import G  # noqa: F401 (m/s^2, re-exported: other modules import it from here)
 from .params import TyreParams
 
 TAU_SLIDE = 1.0e-4  # s, relaxation time of the sliding bristle (regularised Coulomb)

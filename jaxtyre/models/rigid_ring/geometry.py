@@ -30,8 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...road import EffectiveRoad, Profile, envelope
-from .params import MAX_CAM_LENGTH
 from ...road.envelope import CamRuns, envelope_runs
+from .params import L_S_MAX_OVER_R0, MAX_CAM_LENGTH, RATIO_NAMES, check_ratio_bounds
 
 #: The cam parameters that may be traced (fitted, differentiated) with a geometry window.
 GEOMETRY_NAMES = ("a_e", "b_e", "c_e", "l_s")
@@ -78,8 +78,6 @@ def check_bounds(bounds: dict, p) -> tuple:
     the TNO tyre: the cam is a filter shape, longer than the tyre, but not without bound); the
     spacing no more than the tyre's diameter.
     """
-    from .params import RATIO_NAMES, check_ratio_bounds
-
     out = []
     r = float(p.r_free)
     ratio = {n: b for n, b in bounds.items() if n in RATIO_NAMES}
@@ -130,8 +128,6 @@ def make_window(profile: Profile, p, bounds: tuple) -> GeometryWindow:
     with the profile's whole height range as the rise), widened by half the largest spacing.
     With ratio bounds the cam spacing follows the member's deflection, so the window allows
     the largest spacing there is (the tyre's radius, `rigid_ring_ratios.apply_ratios`' cap)."""
-    from .params import L_S_MAX_OVER_R0, RATIO_NAMES
-
     lo = {n: v for n, v, _ in bounds}
     b = {n: hi for n, _, hi in bounds}
     r0 = float(p.r_free)

@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-
 import os
-
 from typing import Optional
+
 import jax
 
-
+from ...io.tir import is_tir
 from .paramfile import RATIO_NAMES, apply_overrides, load_params_file
 from .params import PARAM_NAMES, QuarterCarParams, TyreParams
-
-
-from ...io.tir import is_tir
+from .ratios import apply_ratios, ratios_of
 from .tir import tyre_from_tir
 from .tyres import TYRE_NAMES, quarter_car, tyre
 
@@ -57,7 +54,6 @@ def load_tyre(name_or_file: str, load: float, params_file: Optional[str] = None,
         p, qc = apply_overrides(p, qc, overrides)
         ratios.update({n: v for n, v in overrides.items() if n in RATIO_NAMES})
     if ratios:  # the [geometry] of a file: the cams and contact half length at this load
-        from .ratios import apply_ratios, ratios_of
 
         full = ratios_of(p, float(load), name_or_file if name_or_file in TYRE_NAMES or is_tir(name_or_file) else None)
         full.update(ratios)

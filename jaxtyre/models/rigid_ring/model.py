@@ -24,13 +24,25 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from ... import road as roads
 from ...model import AbstractTyreModel, Built, check_distinct
-from .params import CAM_NAMES, PARAM_NAMES
-from .simulate import Solver, make_simulator
+from ...road.drum import on_drum
+from ...road.envelope import EffectiveRoad
+from ...scenario import check_common
 from ...trace import Trace
+from .area_contact import area_road, check_contact
 from .equations import Couplings
-from .area_contact import check_contact
-from .geometry import check_bounds, effective_road, make_window
+from .geometry import GEOMETRY_NAMES, check_bounds, effective_road, make_window, union_window
+from .geometry import default_bounds as cam_bounds
+from .load import load_tyre
+from .modes import modes
+from .params import CAM_NAMES, COUPLING_NAMES, PARAM_NAMES
+from .ratios import RATIO_NAMES, tyre_ratios
+from .ratios import default_bounds as ratio_bounds
+from .rigs import make_rig
+from .roads import QUIET_MARGIN, build_road, drum_envelope, quiet_until, road_margin, speed_range
+from .simulate import Solver, make_simulator
+from .step import check_step, step_stages
 
 #: Parameters used only when a test is built (the effective road's cams; the contact half
 #: length the tyre derivation already used): a member's value of them would have no effect,
@@ -78,8 +90,6 @@ class RigidRingModel(AbstractTyreModel):
         self.geometry = tuple(geometry)
 
     def default_params(self, scn):
-        from .load import load_tyre
-
         p, qc = load_tyre(scn.tyre, scn.load, scn.params_file, rig=scn.rig)
         if scn.rig == "quarter-car" and qc is None:
             raise ValueError(f"rig = 'quarter-car' needs quarter-car data that tyre {scn.tyre!r} lacks: give m_body, "
@@ -90,12 +100,8 @@ class RigidRingModel(AbstractTyreModel):
         return p, (qc if scn.rig == "quarter-car" else None)
 
     def road_for(self, scn, profile, params):
-        from ... import road as roads
-
-        from .roads import drum_envelope
 
         if getattr(scn, "contact", "cams") == "area":  # the area contact (models/rigid_ring/area_contact.py)
-            from .area_contact import area_road
 
             return area_road(profile, params)
         return drum_envelope(profile, params, scn.drum_radius if scn.rig == "drum" else None)
@@ -104,14 +110,10 @@ class RigidRingModel(AbstractTyreModel):
         return rig.initial(self.couplings.apply(params), b.extra)
 
     def stable_step(self, scn, params, rig, road) -> float:
-        from .step import check_step
-
         return check_step(scn, params, self.couplings)
 
     def step_and_stages(self, scn, params) -> tuple[float, int]:
         """`(dt, stages)` of RKC2 for this test (`scenario.step_stages`)."""
-        from .step import step_stages
-
         return step_stages(scn, params, self.couplings)
 
     def rig_at(self, b: Built, speed):
@@ -148,10 +150,6 @@ class RigidRingModel(AbstractTyreModel):
         (the effective road is then rebuilt in every solve, in a window: `rigid_ring.geometry`);
         `road_margin` (m): a built-in road at least this long either side of its obstacle
         (`scenario.build_road`)."""
-        from .rigs import make_rig
-        from .roads import QUIET_MARGIN, build_road, quiet_until, speed_range
-        from ...scenario import check_common
-
         if scn.model != self.name:
             scn = dataclasses.replace(scn, model=self.name)
         check_common(scn, self.options())
@@ -164,7 +162,6 @@ class RigidRingModel(AbstractTyreModel):
                 raise ValueError(f"contact = {scn.contact!r}: the cam geometry (a_e, b_e, c_e, l_s or their ratios) "
                                  f"has no role in the area contact and cannot be fitted with it")
             eff = self.road_for(scn, profile, p)
-        from ... import road as roads
 
         builtin = scn.road in roads.BUILDERS
         t_obs = float(scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle) if builtin else None
@@ -223,8 +220,6 @@ class RigidRingModel(AbstractTyreModel):
         scenarios' roads (exact while every member rests in static equilibrium on flat road
         until then, `simulate.make_simulator`).
         """
-        from .roads import road_margin
-
         scns = list(scns)
         if len(scns) < 2 and spec is None and t_start is None:
             return [self.build(s, geometry) for s in scns]
@@ -244,12 +239,9 @@ class RigidRingModel(AbstractTyreModel):
         start_at = t_start
         window = b0.solver.window
         if window is not None:
-            from .geometry import union_window
-
             window = union_window(b0.profile, [b.solver.window for b in bs])
         t_start = min(b.t_start for b in bs)
         if window is not None:  # quiet only until the widest cams reach the union's window
-            from .roads import QUIET_MARGIN
 
             x_w = float(b0.profile.x0) + window.i0 * float(b0.profile.dx)
             t_start = min([t_start] + [max(0.0, (x_w - float(b.rig.x_start)) / b.scenario.speed - QUIET_MARGIN)
@@ -259,7 +251,6 @@ class RigidRingModel(AbstractTyreModel):
         solver = self._solver(b0.scenario, b0.rig, spec, window, t_start)
         bs = [dataclasses.replace(b, dt=spec.dt, t_start=t_start, solver=solver) for b in bs]
         if window is None:  # the solve reads each test's own effective road: only where it is not flat
-            from ...road.envelope import EffectiveRoad
 
             if all(type(b.road) is EffectiveRoad for b in bs):
                 lo, hi = _busy_range([b.road for b in bs])
@@ -273,7 +264,6 @@ class RigidRingModel(AbstractTyreModel):
                           "t_start_s": b.t_start},
                "contact": getattr(b.scenario, "contact", "cams")}
         if b.scenario.rig == "drum":  # the contact the tyre has on the drum (road.drum.on_drum)
-            from ...road.drum import on_drum
 
             q = on_drum(b.params, float(b.scenario.drum_radius))
             out["drum"] = {"radius_m": float(b.scenario.drum_radius), "contact_length_m": 2.0 * float(q.a_half),
@@ -283,22 +273,16 @@ class RigidRingModel(AbstractTyreModel):
         return out
 
     def modes(self, b: Built) -> dict[str, list[dict]]:
-        from .modes import modes
-
         return {"unloaded": modes(b.params, self.couplings, "unloaded"),
                 "loaded": modes(b.params, self.couplings, "loaded", float(b.scenario.load))}
 
     def param_names(self) -> tuple[str, ...]:
-        from .ratios import RATIO_NAMES
-
         removed = set(self.couplings.removed)
         geometry = {n for n, _, _ in self.geometry}
         ratios = RATIO_NAMES if geometry & set(RATIO_NAMES) else ()
         return tuple(n for n in PARAM_NAMES if (n not in NOT_FITTABLE or n in geometry) and n not in removed) + ratios
 
     def default_free(self) -> tuple[str, ...]:
-        from .params import COUPLING_NAMES
-
         removed = set(self.couplings.removed)
         return tuple(n for n in COUPLING_NAMES if n not in removed)
 
@@ -315,8 +299,6 @@ class RigidRingModel(AbstractTyreModel):
     def default_bounds(self, name: str, value: float) -> tuple[float, float]:
         """The seed paper's bounds for the couplings (k 1 .. 1e8, c 1 .. 1e4); a factor 3 either side
         for anything else."""
-        from .params import COUPLING_NAMES
-
         if name.startswith("k_") and name in COUPLING_NAMES:
             return 1.0, 1.0e8
         if name.startswith("c_") and name in COUPLING_NAMES:
@@ -327,12 +309,6 @@ class RigidRingModel(AbstractTyreModel):
         """{cam name: (lower, upper)} of the free cams of `scn`'s tyre at its load (None: no cam is
         free): the four cam parameters or the six MF-Swift ratios, their bounds from `bounds` or
         around the tyre's own values (`geometry.default_bounds`, `ratios.default_bounds`)."""
-        from .geometry import GEOMETRY_NAMES
-        from .geometry import default_bounds as cam_bounds
-        from .load import load_tyre
-        from .ratios import RATIO_NAMES, tyre_ratios
-        from .ratios import default_bounds as ratio_bounds
-
         cams = [n for n in free if n in GEOMETRY_NAMES + RATIO_NAMES]
         if not cams:
             return None
@@ -346,8 +322,6 @@ class RigidRingModel(AbstractTyreModel):
 
     def geometry_ratios(self, scn, params, geometry: dict) -> dict | None:
         """The six MF-Swift ratios of the scenario's tyre when any of `geometry` is one (`ratios.tyre_ratios`)."""
-        from .ratios import RATIO_NAMES, tyre_ratios
-
         return tyre_ratios(scn, params) if set(geometry) & set(RATIO_NAMES) else None
 
 

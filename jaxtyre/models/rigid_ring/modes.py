@@ -35,9 +35,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from .equations import ROTATION, Couplings
 from .params import TyreParams
 from .rigs import FixedAxle
-from .equations import ROTATION, Couplings
 
 #: N: the "unloaded" modes linearise about the static state at this load with the road then
 #: taken away (the springs are linear; only the loaded radius, the moment arm, depends on it)

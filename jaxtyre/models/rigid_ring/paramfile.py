@@ -29,7 +29,16 @@ import sys
 import tempfile
 import tomllib
 
-from .params import PARAM_NAMES, QUARTER_CAR_NAMES, RATIO_NAMES, QuarterCarParams, TyreParams, _short, check_ratio, check_value
+from .params import (
+    PARAM_NAMES,
+    QUARTER_CAR_NAMES,
+    RATIO_NAMES,
+    QuarterCarParams,
+    TyreParams,
+    _short,
+    check_ratio,
+    check_value,
+)
 
 _KNOWN = PARAM_NAMES + QUARTER_CAR_NAMES
 _TABLES = {"tyre": PARAM_NAMES, "quarter_car": QUARTER_CAR_NAMES, "geometry": RATIO_NAMES}

@@ -31,12 +31,13 @@ it stays that of the tyre at the test's load.
 
 from __future__ import annotations
 
-import math
-
 import jax.numpy as jnp
 
 from .equations import static_deflection
+from .paramfile import load_params_file
 from .params import L_S_MAX_OVER_R0, MAX_CAM_LENGTH, RATIO_NAMES, TIR_KEYS, check_ratio, check_ratio_bounds  # noqa: F401
+from .tir import tno_facts
+from .tyres import TNO
 
 #: The dimensionless geometry names, in the order of a .tir's [CONTACT_PATCH] (typed once, in
 #: `paramfile`, which reads them without importing a model).
@@ -54,11 +55,8 @@ def ratios_of(p, load: float, tyre_name: str | None = None) -> dict[str, float]:
     r0 = float(p.r_free)
     a = float(p.a_half)
     if tyre_name == "tno_205_60r15":
-        from .tyres import TNO
-
         q1, q2 = float(TNO.Q_RA1), float(TNO.Q_RA2)
     elif tyre_name is not None and tyre_name.lower().endswith(".tir"):  # a property file: its own law
-        from .tir import tno_facts
 
         f = tno_facts(tyre_name)
         q1, q2 = float(f.Q_RA1), float(f.Q_RA2)
@@ -109,7 +107,6 @@ def file_ratios(scn) -> dict:
     """The `[geometry]` ratios the scenario's tyre file and parameter file give (the latter wins)."""
     import os
 
-    from .paramfile import load_params_file
 
     out = {}
     for path in (scn.tyre, scn.params_file):

@@ -33,7 +33,8 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ...rigs import RIG_NAMES, Drive, suspension_force
-from .equations import G, Couplings, RimMotion, TyreState, static_state, tyre_rhs
+from ...road.drum import on_drum
+from .equations import Couplings, G, RimMotion, TyreState, static_state, tyre_rhs
 from .params import QuarterCarParams, TyreParams
 
 
@@ -101,13 +102,9 @@ class Drum(FixedAxle):
     drum_radius: float = math.inf
 
     def initial(self, p: TyreParams, qc=None):
-        from ...road.drum import on_drum
-
         return super().initial(on_drum(p, self.drum_radius), qc)
 
     def rhs(self, t, state: State, p, cfg: Couplings, road, setup: Setup, qc=None):
-        from ...road.drum import on_drum
-
         return super().rhs(t, state, on_drum(p, self.drum_radius), cfg, road, setup, qc)
 
 

@@ -2,24 +2,19 @@
 
 from __future__ import annotations
 
-
 import math
-
 import os
-
 from typing import Optional
 
 import numpy as np
+
 from ... import road as roads
-
-
+from ...io.crg import read_crg
+from ...io.rdf import read_rdf
+from ...road.drum import check_radius, on_drum
+from ...road.envelope import envelope
+from ...scenario import MAX_ROAD_SAMPLES, ROAD_NAMES, ROAD_OPTIONS, Scenario
 from .params import TyreParams
-
-
-from ...scenario import ROAD_NAMES, ROAD_OPTIONS, MAX_ROAD_SAMPLES, Scenario
-
-
-from ...road.drum import on_drum, check_radius
 
 
 def speed_range(scn: Scenario, p: TyreParams, profile_end: Optional[float] = None,
@@ -100,11 +95,9 @@ def build_road(scn: Scenario, p: TyreParams, margin: Optional[float] = None):
         ext = os.path.splitext(scn.road)[1].lower()
         try:
             if ext == ".crg":  # the profile along one lateral position (io.crg)
-                from ...io.crg import read_crg
 
                 profile = read_crg(scn.road, 0.0 if scn.crg_v is None else scn.crg_v)
             elif ext == ".rdf":  # a PLANK or FLAT road is built as long as the fastest speed of the range needs
-                from ...io.rdf import read_rdf
 
                 profile = read_rdf(scn.road, scn.speed_range_kmh[1] / 3.6 * scn.duration
                                    + float(p.a_e) + float(p.l_s) + 0.05)
@@ -119,7 +112,6 @@ def build_road(scn: Scenario, p: TyreParams, margin: Optional[float] = None):
             raise ValueError(
                 f"road = {scn.road!r}: the profile ends at x = {float(x[-1]):g} m but the wheel travels to "
                 f"{x_start + scn.speed * scn.duration:g} m in --duration {scn.duration:g} s")
-    from ...road.drum import check_radius
     from .roads import drum_envelope
 
     radius = check_radius(scn.drum_radius, float(p.r_free)) if scn.rig == "drum" else None
@@ -150,8 +142,6 @@ def quiet_until(road, x_start: float, speed: float, duration: float) -> float:
 def drum_envelope(profile, p, radius):
     """The rigid ring's effective road of `profile` on a drum of `radius` (m; None or inf: the flat
     road, `road.envelope` exactly): the cams of `on_drum(p, radius)` with the drum's sag."""
-    from ...road.envelope import envelope
-
     if radius is None or math.isinf(radius):
         return envelope(profile, p.a_e, p.b_e, p.c_e, p.l_s)
     q = on_drum(p, float(radius))

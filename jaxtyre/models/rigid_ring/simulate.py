@@ -23,10 +23,7 @@ and `Solver(method="tsit5")` as the previous default.
 
 from __future__ import annotations
 
-from ...trace import Trace, sample_times, MAX_FORCE, DEFAULT_SAMPLE_RATE
-
 import math
-
 
 import diffrax
 import equinox as eqx
@@ -35,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from ...trace import DEFAULT_SAMPLE_RATE, MAX_FORCE, Trace, sample_times
 from .equations import Couplings, slip_ratio
 from .rkc import RKC2
 

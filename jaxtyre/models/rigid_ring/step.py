@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-
 import math
-
 
 import jax
 import numpy as np
 
-from .equations import Couplings
-
-from .params import TyreParams
-
-
-from .simulate import Solver
-
-
 from ...scenario import MAX_STEPS, Scenario, _positive, check_samples
-
+from .equations import TAU_SLIDE, Couplings
+from .params import TyreParams
+from .rigs import FixedAxle
+from .rkc import MAX_STAGES, stages_for
+from .rkc import holds as rkc_holds
+from .simulate import Solver
 
 #: Largest |lambda| dt a fixed Tsit5 step may take for the fastest eigenvalue lambda of the
 #: linearised tyre (`cosim`'s substeps, `Solver(method="tsit5")`). Tsit5's stability region
@@ -43,7 +38,6 @@ def _state_matrix(p: TyreParams, cfg: Couplings, load):
     """Jacobian of the fixed-axle right-hand side at the static state on a flat road (dampers in)."""
     from jax.flatten_util import ravel_pytree
 
-    from .rigs import FixedAxle
 
     p = cfg.apply(p)
     rig = FixedAxle(0.0, load, 0.0)
@@ -64,8 +58,6 @@ def spectrum(p: TyreParams, cfg: Couplings, load: float) -> np.ndarray:
     tread touches the road); the sliding bristle's relaxation rate $1/\tau_s$ is added (at
     rest it sticks). Non-finite entries give an array holding inf.
     """
-    from .equations import TAU_SLIDE
-
     a = np.asarray(_state_matrix(p, cfg, float(load)))
     if not np.all(np.isfinite(a)):
         return np.array([np.inf])
@@ -87,8 +79,6 @@ def fastest_rate(p: TyreParams, cfg: Couplings, load: float) -> float:
 def rkc_stages(p: TyreParams, cfg: Couplings, load: float, dt: float):
     """RKC2's stages at step `dt` (s): the fewest that hold the [`spectrum`][] times `STABILITY_MARGIN`
     (`rkc.stages_for`), or None when `rkc.MAX_STAGES` cannot."""
-    from .rkc import stages_for
-
     return stages_for(spectrum(p, cfg, load), dt, STABILITY_MARGIN)
 
 
@@ -103,9 +93,6 @@ def cheapest_step(eigenvalues, interval: float, dt_max: float, max_per_interval:
     a spectrum scaled down from one it holds, up to the small lobes at its edge: every
     answer is checked).
     """
-    from .rkc import MAX_STAGES, stages_for
-    from .rkc import holds as rkc_holds
-
     ev = np.asarray(eigenvalues, dtype=complex).ravel()
     if not np.all(np.isfinite(ev)):
         return None
@@ -169,8 +156,6 @@ def step_stages(scn: "Scenario", p: TyreParams, cfg: Couplings) -> tuple[float, 
     ev = spectrum(p, cfg, scn.load)
     dt = interval / math.ceil(interval / dt - 1e-9)  # whole steps per output sample (simulate._fixed_steps)
     if explicit:
-        from .rkc import stages_for
-
         stages = stages_for(ev, dt, STABILITY_MARGIN)
         if stages is None:
             fix = cheapest_step(ev, interval, dt)

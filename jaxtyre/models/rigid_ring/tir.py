@@ -2,27 +2,23 @@
 
 from __future__ import annotations
 
-
 import math
 import os
-
-
 from typing import Optional
+
 from ...io.tir import _error, read_tir, rigid_ring_facts
+from .params import TIR_KEYS
+from .tyres import TnoFacts, _check_load, _labelled_inplane, series, tyre_from_facts
 
 
 def tno_facts(path):
     """`tyres.TnoFacts` of the property file at `path`."""
-    from .tyres import TnoFacts
-
     return TnoFacts(**rigid_ring_facts(read_tir(path)))
 
 
 def tyre_from_tir(path, load: float):
     """`TyreParams` of the property file at `path` at the static load `load` (N), derived as the
     built-in `tno_205_60r15` (`tyres.tyre_from_facts`)."""
-    from .tyres import _check_load, tyre_from_facts
-
     load = _check_load(load)
     facts = tno_facts(path)
     label = os.fspath(path)
@@ -53,8 +49,6 @@ _SOLVED = ("VERTICAL_STIFFNESS", "LONGITUDINAL_STIFFNESS", "FREQ_LONG", "FREQ_WI
 
 
 def _derive(facts, load):
-    from .tyres import tyre_from_facts
-
     return tyre_from_facts(facts, load, "fitted")
 
 
@@ -80,7 +74,6 @@ def fitted_facts(facts, p, geometry: Optional[dict] = None):
 
     import numpy as np
 
-    from .params import TIR_KEYS
 
     load = facts.FNOMIN
     if geometry:
@@ -95,7 +88,6 @@ def fitted_facts(facts, p, geometry: Optional[dict] = None):
         return np.log([float(getattr(q, n)) for n in _STIFF]) - target
 
     # start: the static series stiffnesses and the in-plane frequencies of the fitted set itself
-    from .tyres import _labelled_inplane, series
 
     q0 = _derive(facts, load)
     vs = series(float(p.k_z), float(p.k_vr), float(q0.k_contact))
@@ -141,8 +133,6 @@ def fitted_tir(path, p, geometry: Optional[dict] = None) -> tuple[bytes, dict]:
     """(data, report): the property file at `path` with the fitted quantities of `p` (and the
     fitted `geometry` ratios, if any) written into its own keys, every other byte as read
     (in the file's own encoding); `report` from `fitted_facts`."""
-    from .params import TIR_KEYS
-
     tir = read_tir(path)
     facts = tno_facts(path)
     f2, report = fitted_facts(facts, p, geometry)

@@ -34,15 +34,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...io.tir import read_tir, rigid_ring_facts
-from .params import QuarterCarParams, TyreParams, check_value
-
 # --------------------------------------------------------------------------
 # Units and constants
 # --------------------------------------------------------------------------
-
 #: m/s^2; the project's stated value for m_body = load / g (tyres brief); see `jaxtyre.constants`.
 from ...constants import G  # noqa: E402
+from ...io.tir import is_tir, read_tir, rigid_ring_facts
+from .modes import UNLOADED_REFERENCE_LOAD
+from .params import QuarterCarParams, TyreParams, check_value
+
 #: Pa per psi: 1 lbf / in^2 = 0.45359237 kg * 9.80665 m/s^2 / (0.0254 m)^2 (exact definitions).
 PSI = 0.45359237 * 9.80665 / 0.0254**2
 #: Pa per bar.
@@ -617,7 +617,6 @@ def _tno_stiffnesses(T: TnoFacts | None = None) -> dict[str, float]:
     # the moment arm is the ring's loaded radius r_free - e (models.rigid_ring), e = (F_z + m_ring g) / k_vr:
     # the free belt modes as `modes` "unloaded" computes them (its reference state carries
     # UNLOADED_REFERENCE_LOAD), the longitudinal stiffness on the road at FNOMIN
-    from .modes import UNLOADED_REFERENCE_LOAD
 
     r0 = T.UNLOADED_RADIUS
     k_x, k_theta, k_cr = solve_inplane_split(
@@ -838,8 +837,6 @@ def nominal_load(name_or_file) -> float:
     property file (.tir): its [VERTICAL] FNOMIN; anything else (a parameter TOML file, which
     states no load): `DEFAULT_LOAD`.
     """
-    from ...io.tir import is_tir
-
     if name_or_file == "frey_ps2":
         return DEFAULT_LOAD
     if name_or_file in _BUILDERS:
@@ -853,8 +850,6 @@ def nominal_load(name_or_file) -> float:
 def nominal_load_source(name_or_file) -> str | None:
     """Where [`nominal_load`][] takes the load from, in words ("FNOMIN", ...), or None for a tyre
     that states none (a parameter TOML file: `DEFAULT_LOAD`)."""
-    from ...io.tir import is_tir
-
     notes = {"frey_ps2": "Frey's cleat test", "tno_205_60r15": "FNOMIN",
              "van_225_70r15c": "half the front axle load"}
     if name_or_file in notes:
