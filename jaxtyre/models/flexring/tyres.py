@@ -38,8 +38,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...io.tir import is_tir, read_tir
+from ..rigid_ring import tyres as rigid_tyres  # TNO, TREADS, REFERENCE_LOADS: made on first use
 from ..rigid_ring.tir import tno_facts, tyre_from_tir
-from ..rigid_ring.tyres import FREY, REFERENCE_LOADS, TNO, TREADS, TYRE_NAMES, VAN, TreadFacts, tno_tread, tyre
+from ..rigid_ring.tyres import FREY, TYRE_NAMES, VAN, TreadFacts, tno_tread, tyre
 from .calibrated import CALIBRATED
 from .equations import ContactRoad
 from .params import DEFAULT_BLOCKS, DEFAULT_SEGMENTS, FlexRingParams, from_tyre, vertical_stiffness
@@ -54,11 +55,11 @@ def inflation(name: str) -> tuple[float, TreadFacts]:
     width 0.183 m, the others' section width x Frey's tread/section ratio.
     """
     if name == "frey_ps2":
-        return FREY.pressure, TREADS[name]
+        return FREY.pressure, rigid_tyres.TREADS[name]
     if name == "tno_205_60r15":
-        return 220000.0, TREADS[name]
+        return 220000.0, rigid_tyres.TREADS[name]
     if name == "van_225_70r15c":
-        return VAN.pressure, TREADS[name]
+        return VAN.pressure, rigid_tyres.TREADS[name]
     if is_tir(name):
         return _tir_inflation(name)
     raise ValueError(f"flexring: tyre {name!r} has no inflation data; built-in tyres: {', '.join(TYRE_NAMES)}")
@@ -78,7 +79,7 @@ def _reference(name: str) -> tuple:
     if is_tir(name):
         load = tno_facts(name).FNOMIN
         return tyre_from_tir(name, load), load
-    return tyre(name, REFERENCE_LOADS[name]), REFERENCE_LOADS[name]
+    return tyre(name, rigid_tyres.REFERENCE_LOADS[name]), rigid_tyres.REFERENCE_LOADS[name]
 
 
 def flat_road(length: float = 4.0, dx: float = 5e-4) -> ContactRoad:
@@ -137,7 +138,7 @@ def flexring_tyre(name: str, n_seg: int = DEFAULT_SEGMENTS, n_blocks: int = DEFA
     """The flexible ring of built-in tyre `name` with the stored calibration."""
     if is_tir(name):
         f, infl = tno_facts(name), inflation(name)
-        same = all(math.isclose(getattr(f, k), getattr(TNO, k), rel_tol=1e-12) for k in TNO.__dataclass_fields__) \
+        same = all(math.isclose(getattr(f, k), getattr(rigid_tyres.TNO, k), rel_tol=1e-12) for k in rigid_tyres.TNO.__dataclass_fields__) \
             and math.isclose(infl[0], inflation("tno_205_60r15")[0], rel_tol=1e-12)
         c = CALIBRATED["tno_205_60r15"] if same else _calibrated_tir(name, f, infl)
         return _build(name, c["kr_asym"], c["ei"], n_seg, n_blocks)

@@ -33,11 +33,11 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from . import tyres  # TNO: read on first use
 from .equations import static_deflection
 from .paramfile import load_params_file
 from .params import L_S_MAX_OVER_R0, MAX_CAM_LENGTH, RATIO_NAMES, TIR_KEYS, check_ratio, check_ratio_bounds  # noqa: F401
 from .tir import tno_facts
-from .tyres import TNO
 
 #: The dimensionless geometry names, in the order of a .tir's [CONTACT_PATCH] (typed once, in
 #: `paramfile`, which reads them without importing a model).
@@ -55,7 +55,7 @@ def ratios_of(p, load: float, tyre_name: str | None = None) -> dict[str, float]:
     r0 = float(p.r_free)
     a = float(p.a_half)
     if tyre_name == "tno_205_60r15":
-        q1, q2 = float(TNO.Q_RA1), float(TNO.Q_RA2)
+        q1, q2 = float(tyres.TNO.Q_RA1), float(tyres.TNO.Q_RA2)
     elif tyre_name is not None and tyre_name.lower().endswith(".tir"):  # a property file: its own law
 
         f = tno_facts(tyre_name)
