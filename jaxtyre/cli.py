@@ -334,7 +334,10 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bounds", default=None, help="TOML file: name = [lower, upper]")
     p.add_argument("--population", type=int, default=256)
     p.add_argument("--generations", type=int, default=40)
-    p.add_argument("--refine-steps", type=int, default=100)
+    p.add_argument("--refine", default="adam",
+                   help="the refinement after the search: lm (Levenberg-Marquardt on the residuals, optimistix), "
+                        "adam (optax) or none (default adam)")
+    p.add_argument("--refine-steps", type=int, default=100, help="at most this many refinement steps (0: none)")
     p.add_argument("--refine-patience", type=int, default=10,
                    help="stop the refinement after this many steps in which the best smooth loss fell by "
                         "less than 0.1 %% (0: run every step; default 10)")
@@ -412,7 +415,7 @@ def cmd_fit(a) -> int:
     free = None if a.free is None else tuple(s.strip() for s in a.free.split(",") if s.strip())
     opts = FitOptions(measured=tuple(a.measured), scenario=_scenario(a), free=free, validate=tuple(a.validate),
                       bounds=load_bounds(a.bounds) if a.bounds else None, population=a.population,
-                      generations=a.generations, refine_steps=a.refine_steps,
+                      generations=a.generations, refine_steps=a.refine_steps, refine=a.refine,
                       refine_patience=a.refine_patience, seed=a.seed, design=a.design,
                       restart_after=a.restart_after, std0=a.std0, n_starts=a.refine_starts,
                       series=_series(a.series), search_precision=a.search_precision,
@@ -430,6 +433,7 @@ def cmd_fit(a) -> int:
 def _write_fit(a, r, t0) -> None:
     from .models.rigid_ring.paramfile import write_params_file
     from .plots import write_fit_png
+    from .uncertainty import comment as uncertainty_comment
 
     out = _prepare_out(a.out, FIT_FILES)
     s = r["summary"]
@@ -443,9 +447,11 @@ def _write_fit(a, r, t0) -> None:
         except ValueError as e:  # the fit stands; only its .tir form cannot be had
             s["fitted_tir"] = {"file": None, "from": a.tyre, "not_written": str(e)}
     with _writing(out, FIT_FILES):
+        unc = r.get("uncertainty")
         write_params_file(os.path.join(out, "fitted.toml"), r["params"], None,
                           f"jaxtyre fit: {a.model} on {', '.join(a.measured)}; loss {s['loss_final']:.6g}",
-                          geometry=r.get("geometry") or None)
+                          geometry=r.get("geometry") or None,
+                          comments={n: uncertainty_comment(e) for n, e in unc["parameters"].items()} if unc else None)
         if tir_text is not None:
             write_tir(os.path.join(out, "fitted.tir"), tir_text)
         else:
@@ -458,7 +464,8 @@ def _write_fit(a, r, t0) -> None:
             for k, v in zip(rows, (1, k_step, best, float("nan"), 0, float("nan"))):
                 rows[k].append(v)
         write_csv(os.path.join(out, "history.csv"), rows)
-        write_fit_png(os.path.join(out, "fit.png"), r["tests"], r["history"], r["refine_history"])
+        write_fit_png(os.path.join(out, "fit.png"), r["tests"], r["history"], r["refine_history"],
+                      s.get("uncertainty"), s.get("initial"))
         s["tests"] = [{k: v for k, v in t.items() if k != "trace"} for t in r["tests"]]
         s["load_N"], s["load_source"] = a.load, a.load_source  # the tests' load where no @load= sets one
         s["wall_s"] = time.perf_counter() - t0
@@ -484,6 +491,29 @@ def _write_fit(a, r, t0) -> None:
         sys.stderr.write(f"jaxtyre fit: fitted.tir not written: {ft['not_written']}\n")
     for t in s.get("validation") or ():
         print(f"  held out  {os.path.basename(t['file'])} ({t['speed_kmh']:g} km/h, {t['load_N']:g} N): {line(t)}")
+    if s.get("uncertainty"):
+        _print_uncertainty(s)
+    elif s.get("uncertainty_error"):
+        sys.stderr.write(f"jaxtyre fit: no uncertainty: {s['uncertainty_error']}\n")
+
+
+def _print_uncertainty(s) -> None:
+    """The fitted parameters' 1-sigma errors and 95 % intervals as a short table (summary.json 'uncertainty')."""
+    u = s["uncertainty"]
+    width = max(len(n) for n in u)
+    print("  uncertainty (1 sigma of ln value; 95 % interval):")
+    for n, e in u.items():
+        if not e["determined"]:
+            note = "not determined"
+        else:
+            lo, hi = e["ci95"]
+            sd = f"+- {e['std_log']:.3g}" if e.get("linear") else f"+- {100 * e['std_log']:5.2g} %"
+            note = f"{sd:>11s}  [{lo:.4g}, {hi:.4g}]"
+        flag = f"at the {e['bound']} bound" if e["at_bound"] else "identifiable" if e["identifiable"] else \
+            "not identifiable"
+        print(f"    {n:{width}s} {e['value']:11.5g} {note}  {flag}")
+    for d in s.get("free_directions") or ():
+        print(f"  free: {d['text']}")
 
 
 def _add_modes_args(p: argparse.ArgumentParser) -> None:

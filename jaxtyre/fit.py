@@ -25,9 +25,11 @@ import numpy as np
 from . import features as feat
 from .failure import check_trace
 from . import distributed
+from . import uncertainty as unc
 from .identify import (
-    PRECISIONS, Background, CompileAhead, Space, build_test, make_objective, member,
-    population_evaluator, refine, refine_step, search
+    PRECISIONS, REFINERS, Background, CompileAhead, Space, build_test, lm_solve, make_force_residuals,
+    make_objective, make_residuals, member, population_evaluator, refine, refine_lm, refine_step,
+    residual_jacobian, search
 )
 from .io.results import FolderLock
 from .loss import DEFAULT_TAU_REL, nrmse
@@ -44,7 +46,8 @@ class FitOptions:
     bounds: Optional[dict] = None
     population: int = 256
     generations: int = 40
-    refine_steps: int = 100
+    refine_steps: int = 100  # at most this many refinement steps (0: no refinement)
+    refine: str = "adam"  # "lm" (Levenberg-Marquardt), "adam" or "none" (`identify.REFINERS`)
     seed: int = 0
     algorithm: str = "cma-es"
     loss: str = "both"
@@ -59,6 +62,7 @@ class FitOptions:
     search_precision: str = "float64"  # "float32": the population search's solves in float32 (reports stay float64)
     refine_tol: float = 1e-3  # progress: the best smooth loss falls by this fraction
     tau_rel: float = DEFAULT_TAU_REL
+    uncertainty: bool = True  # the linearised covariance at the result (`jaxtyre.uncertainty`)
     checkpoint: Optional[str] = None
     resume: bool = False
     progress: bool = True
@@ -218,6 +222,8 @@ def check_counts(opts: FitOptions) -> None:
     _positive_int("generations", opts.generations, 0)
     _positive_int("refine-steps", opts.refine_steps, 0)
     _positive_int("refine-patience", opts.refine_patience, 0)
+    if opts.refine not in REFINERS:
+        raise ValueError(f"--refine {opts.refine!r} is unknown: choose one of {', '.join(REFINERS)}")
     _positive_int("seed", opts.seed, 0, 2**32 - 1)
     if opts.design is not None:
         _positive_int("design", opts.design, 0, max(opts.generations, 0))
@@ -292,11 +298,19 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
     geo_dims = tuple(i for i, n in enumerate(space.names) if n in dict(space.ratios))
     design = (2 if geo_dims else 0) if opts.design is None else opts.design
     smooth, step = None, None
-    if opts.refine_steps > 0:  # the refinement's step compiles while the search runs
+    method = "none" if opts.refine_steps == 0 else opts.refine
+    one_shape = jax.ShapeDtypeStruct((space.dim,), jnp.result_type(float))
+    if method == "adam":  # the refinement's step compiles while the search runs
         smooth = make_objective(tests, space, base, opts.loss, smooth_tau=opts.tau_rel, forward_mode=True,
                                 with_exact=True, with_forces=True)
         starts_shape = jax.ShapeDtypeStruct((max(1, opts.n_starts), space.dim), jnp.result_type(float))
         step = CompileAhead(refine_step(smooth), starts_shape)
+    elif method == "lm":  # Levenberg-Marquardt on the smooth loss's residuals, compiled while the search runs
+        step = CompileAhead(lm_solve(make_residuals(tests, space, opts.loss, smooth_tau=opts.tau_rel),
+                                     opts.refine_steps), one_shape)
+    # so does the residual Jacobian the uncertainty is estimated from
+    force_residuals = make_force_residuals(tests, space) if opts.uncertainty else None
+    jac = CompileAhead(residual_jacobian(force_residuals), one_shape) if opts.uncertainty else None
     # the held-out tests' solves compile (a first solve at the start) while the search runs too
     # (with parameters made as `validate` makes them: the same types, so its call finds the compiled solve)
     warm = Background(lambda: [jax.block_until_ready(t.forces(space.to_params(jnp.asarray(u0), t.built.params,
@@ -313,16 +327,18 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
     if loss_best >= loss_initial:
         u_best, loss_best, forces_best = u0, loss_initial, forces_initial
     refined = None
-    if opts.refine_steps > 0:
+    if method == "lm":
+        refined = refine_lm(step.result(), evaluate_one, u_best)
+    elif method == "adam":
         _positive_int("refine-patience", opts.refine_patience, 0)
         # the best member and the next best distinct draws are the starts (one vmapped call)
         starts = np.stack([u_best] + [np.clip(u_best + 0.01 * np.random.default_rng(opts.seed + k).standard_normal(len(u_best)), 0, 1)
                                       for k in range(1, opts.n_starts)])
         refined = refine(smooth, None, starts, opts.refine_steps, opts.lr, opts.progress,
                          patience=opts.refine_patience, tol=opts.refine_tol, step=step.result())
-        if distributed.process_count() > 1:  # replicated on every process; process 0's result decides
-            u_r, loss_r = distributed.broadcast((np.asarray(refined.u), np.asarray(refined.loss)))
-            refined = dataclasses.replace(refined, u=np.asarray(u_r), loss=float(loss_r))
+    if refined is not None and distributed.process_count() > 1:  # replicated on every process; process 0's decides
+        u_r, loss_r = distributed.broadcast((np.asarray(refined.u), np.asarray(refined.loss)))
+        refined = dataclasses.replace(refined, u=np.asarray(u_r), loss=float(loss_r))
     t_refine = time.perf_counter()
     u_final, loss_final, forces_final = u_best, loss_best, forces_best
     # kept only if it beats the search (by more than rounding: its first iterate is the search's best)
@@ -354,11 +370,22 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
     if warm is not None:
         warm.result()
     validation = validate(held_out, space, u_final)
+    t_unc = time.perf_counter()
+    uncertainty, uncertainty_error = None, None
+    if jac is not None:
+        try:  # a fit stands without its intervals (a failed solve at the result, too few samples)
+            uncertainty = uncertainty_at(space, u_final, jac.result(), force_residuals)
+        except ValueError as e:
+            uncertainty_error = str(e)
+    if uncertainty is not None:
+        for i, t in enumerate(per_test):  # the noise groups: (test, Fx), (test, Fz), test after test
+            nx, nz = uncertainty["noise"][2 * i:2 * i + 2]
+            t["noise_sigma_N"] = {"Fx": nx["sigma"], "Fz": nz["sigma"]}
     wall = time.perf_counter() - t0
     return {
         "params": p_final, "geometry": geometry_final, "free": free, "space": space, "base": base,
         "history": res.history, "refine_history": refined.history if refined else [],
-        "tests": per_test,
+        "tests": per_test, "uncertainty": uncertainty,
         "summary": {
             "loss_initial": loss_initial, "loss_search": loss_search,
             "search_precision": opts.search_precision,
@@ -367,6 +394,7 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
             "refinement_gain": (loss_search - loss_final) / loss_search if refined and loss_search > 0 else 0.0,
             "evaluations": res.evaluations + (refined.evaluations if refined else 0),
             "population": opts.population, "generations": opts.generations, "refine_steps": opts.refine_steps,
+            "refine": method,
             "algorithm": opts.algorithm, "loss": opts.loss, "tau_rel": opts.tau_rel, "seed": opts.seed,
             "design_generations": design, "restart_after": opts.restart_after, "std0": opts.std0,
             "series": [list(p) for p in opts.series],
@@ -377,9 +405,52 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
                         for n in free},
             "geometry": geometry_final or None,
             "validation": validation,
-            "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search, "wall_s": wall,
+            **uncertainty_report(uncertainty),
+            **({"uncertainty_error": uncertainty_error} if uncertainty_error else {}),
+            "setup_s": t_setup - t0, "search_s": t_search - t_setup, "refine_s": t_refine - t_search,
+            "uncertainty_s": time.perf_counter() - t_unc if uncertainty is not None else 0.0, "wall_s": wall,
         },
     }
+
+
+#: u is kept this far inside [0, 1] where the Jacobian is taken (the clip at the bounds has half a slope there)
+JACOBIAN_EDGE = 1e-9
+
+
+def uncertainty_at(space: Space, u, jacobian, residuals) -> dict:
+    """`uncertainty.summarise` at the fitted point `u`: `jacobian` is
+    `identify.residual_jacobian(residuals)` (compiled or not), `residuals` the
+    `identify.make_force_residuals` it differentiates; x = ln theta (theta for a linear
+    coordinate) and dx/du from the space itself, so series pairs and geometry ratios come out
+    in ln-parameter terms too."""
+    u = np.asarray(u, dtype=float)
+    ue = jnp.asarray(np.clip(u, JACOBIAN_EDGE, 1.0 - JACOBIAN_EDGE))
+    r, J, ok = jacobian(ue)
+    if not bool(ok):
+        raise ValueError("uncertainty: the solve failed at the fitted parameters")
+    lin = np.array(space.linear if space.linear else (False,) * space.dim, dtype=bool)
+
+    def x(v):
+        vals = space.values(v)
+        a = jnp.stack([vals[n] for n in space.names])
+        return jnp.where(lin, a, jnp.log(jnp.where(lin, 1.0, a)))
+
+    T = np.asarray(jax.jacfwd(x)(ue))
+    values = np.asarray(jnp.stack(list(space.values(ue).values())))
+    return unc.summarise(np.asarray(J), np.asarray(r), residuals.groups, space.names, values, u, T, lin,
+                         residuals.group_names)
+
+
+def uncertainty_report(u: Optional[dict]) -> dict:
+    """The summary.json keys of `uncertainty_at`'s result: `uncertainty` ({name: value, std_log,
+    ci95, identifiable, at_bound, bound, determined, linear}), `correlation`, `free_directions` and
+    `uncertainty_method` (the rules, the noise per test and channel, the singular values)."""
+    if u is None:
+        return {}
+    keep = ("value", "std_log", "ci95", "identifiable", "at_bound", "bound", "determined", "linear")
+    return {"uncertainty": {n: {k: e[k] for k in keep} for n, e in u["parameters"].items()},
+            "correlation": u["correlation"], "free_directions": u["free_directions"],
+            "uncertainty_method": {**u["method"], "noise": u["noise"], "singular_values": u["singular_values"]}}
 
 
 # ----------------------------------------------------------------------------- the Python API
@@ -389,7 +460,13 @@ class FitResult:
     """What `fit` found: `params` (the fitted pytree), `loss` (exact, final), `loss_initial`,
     `history` (one dict per generation and refinement step: phase 0 search / 1 refinement,
     step, best_loss, mean_loss, diverged, wall_s), `free`, `summary` (as the CLI's
-    summary.json) and `tests` (per test: features, NRMSE, traces)."""
+    summary.json) and `tests` (per test: features, NRMSE, traces).
+
+    The uncertainty at the result (`jaxtyre.uncertainty`; None when it could not be had, see
+    `summary["uncertainty_error"]`): `std_log` {name: std of ln value (inf: not determined)},
+    `ci95` {name: (lower, upper) or None}, `identifiable` {name: bool}, `correlation` (p x p,
+    in `free`'s order; nan where a parameter is not determined), `free_directions` (dicts:
+    `text`, `combination`, `std_log`, `undetermined`)."""
 
     params: object
     loss: float
@@ -399,10 +476,16 @@ class FitResult:
     summary: dict
     tests: list
     geometry: Optional[dict] = None  # the six dimensionless geometry ratios, when the fit used them
+    std_log: Optional[dict] = None
+    ci95: Optional[dict] = None
+    identifiable: Optional[dict] = None
+    correlation: Optional[np.ndarray] = None
+    free_directions: Optional[list] = None
 
 
 def fit(b, measurements, free=None, population: int = 64, generations: int = 20, refine_steps: int = 50,
-        seed: int = 0, *, loss: str = "both", bounds: Optional[dict] = None, algorithm: str = "cma-es",
+        seed: int = 0, *, refine: str = "adam", loss: str = "both", bounds: Optional[dict] = None,
+        algorithm: str = "cma-es",
         lr: float = 3e-3, refine_patience: int = 10, checkpoint: Optional[str] = None, resume: bool = False,
         progress: bool = False, design: Optional[int] = None, restart_after: int = 0, std0: float = 0.05,
         series: tuple = ()) -> FitResult:
@@ -412,8 +495,9 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
     options (`b` itself where they agree), over its duration and sample rate. The search
     (evosax CMA-ES or GA, `population` x `generations`, vmapped and sharded over the JAX
     devices) runs in normalised log coordinates (`series` pairs of springs as series stiffness and
-    ratio, `identify.Space`); `refine_steps` of Adam (optax) on the
-    smoothed loss follow. `free` defaults to the model's `default_free()`. Same engine as
+    ratio, `identify.Space`); at most `refine_steps` of the `refine` refinement on the smoothed
+    loss follow ("lm": Levenberg-Marquardt on its residuals, optimistix; "adam": Adam, optax;
+    "none"), and the uncertainty at the result (`FitResult.std_log`, ...; `jaxtyre.uncertainty`). `free` defaults to the model's `default_free()`. Same engine as
     `jaxtyre fit` (see `docs/identification.md`); the result is bitwise reproducible for a seed.
     """
     from .identify import build_test
@@ -445,6 +529,7 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
     free = tuple(b.model.default_free() if free is None else free)
     opts = FitOptions(measured=tuple(m.name for m in measurements), scenario=b.scenario, free=free, bounds=bounds,
                       population=population, generations=generations, refine_steps=refine_steps, seed=seed,
+                      refine=refine,
                       algorithm=algorithm, loss=loss, lr=lr, refine_patience=refine_patience,
                       checkpoint=checkpoint, resume=resume, progress=progress, design=design,
                       restart_after=restart_after, std0=std0, series=tuple(series))
@@ -455,5 +540,15 @@ def fit(b, measurements, free=None, population: int = 64, generations: int = 20,
     rows += [dict(phase=1, step=int(k), best_loss=float(best), mean_loss=float("nan"), diverged=0, wall_s=float("nan"))
              for k, best in r["refine_history"]]
     s = r["summary"]
+    u = r["uncertainty"]
+    extra = {}
+    if u is not None:
+        ps = u["parameters"]
+        extra = dict(std_log={n: math.inf if e["std_log"] is None else e["std_log"] for n, e in ps.items()},
+                     ci95={n: None if e["ci95"] is None else tuple(e["ci95"]) for n, e in ps.items()},
+                     identifiable={n: e["identifiable"] for n, e in ps.items()},
+                     correlation=np.array([[np.nan if c is None else c for c in row]
+                                           for row in u["correlation"]["matrix"]], dtype=float),
+                     free_directions=list(u["free_directions"]))
     return FitResult(r["params"], float(s["loss_final"]), float(s["loss_initial"]), rows, tuple(r["free"]), s,
-                     r["tests"], r["geometry"] or None)
+                     r["tests"], r["geometry"] or None, **extra)

@@ -52,7 +52,8 @@ from .batching import same_leaf, varies
 from .distributed import on_main
 from .sharding import devices_for, mesh_shardings
 from .io.results import OutputError
-from .loss import LOSS_KINDS, Target, loss, make_target
+from .loss import LOSS_KINDS, Target, force_residuals, loss, make_target
+from .loss import residuals as loss_residuals
 from .model import solve_stacked, solve_stacked_flat, stack_groups
 
 
@@ -278,6 +279,33 @@ def in_precision(tree, precision: str):
     return jax.tree_util.tree_map(cast, tree)
 
 
+def simulate_tests(tests, space: Space, forward_mode: bool = False, precision: str = "float64", runs=None,
+                   groups=None) -> Callable:
+    """`simulated(u)`: every test's `(Fx, Fz, ok)` at its samples, in the tests' order, the free
+    parameters at `u` on each test's own tyre (the load-dependent ones: contact half length, cam
+    spacing, tread mass, ... stay those of the test's load); the tests built alike solved as one
+    vmapped solve (`model.solve_stacked`). `runs`, `groups`: the tests' builds in `precision` and
+    their `stack_groups` (default: made here)."""
+    runs = [in_precision(t.built, precision) for t in tests] if runs is None else runs
+    groups = stack_groups(runs) if groups is None else groups
+    mode = "forward" if forward_mode else "reverse"
+
+    def simulated(u):
+        ps = [in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision) for t in tests]
+        out = [None] * len(tests)
+        for g in groups:
+            if len(g) == 1:
+                out[g[0]] = tests[g[0]].forces(ps[g[0]], forward_mode, runs[g[0]])
+                continue
+            stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[ps[i] for i in g])
+            trs = solve_stacked([runs[i] for i in g], stacked, mode)
+            for k, i in enumerate(g):
+                out[i] = tests[i].at_samples(jax.tree_util.tree_map(lambda x: x[k], trs))
+        return out
+
+    return simulated
+
+
 def make_objective(tests, space: Space, base, kind: str = "both",
                    smooth_tau: Optional[float] = None, forward_mode: bool = False,
                    with_forces: bool = False, with_exact: bool = False, precision: str = "float64") -> Callable:
@@ -308,21 +336,7 @@ def make_objective(tests, space: Space, base, kind: str = "both",
     def clean(total, ok):
         return jnp.where(ok & jnp.isfinite(total), jnp.minimum(total, PENALTY), PENALTY)
 
-    def simulated(u):
-        """Every test's `(Fx, Fz, ok)` at its samples, in the tests' order."""
-        # the free parameters on each test's own tyre: the load-dependent ones (contact
-        # half length, cam spacing, tread mass, ...) stay those of the test's load
-        ps = [in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision) for t in tests]
-        out = [None] * len(tests)
-        for g in groups:
-            if len(g) == 1:
-                out[g[0]] = tests[g[0]].forces(ps[g[0]], forward_mode, runs[g[0]])
-                continue
-            stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[ps[i] for i in g])
-            trs = solve_stacked([runs[i] for i in g], stacked, mode)
-            for k, i in enumerate(g):
-                out[i] = tests[i].at_samples(jax.tree_util.tree_map(lambda x: x[k], trs))
-        return out
+    simulated = simulate_tests(tests, space, forward_mode, precision, runs, groups)
 
     def params_of(t, u):
         return in_precision(space.to_params(u, t.built.params, t.built.scenario.load), precision)
@@ -402,6 +416,61 @@ def make_objective(tests, space: Space, base, kind: str = "both",
         # `population_evaluator` calls this instead of `jax.vmap(f)`: the same values
         f.population = lambda U: jax.vmap(combine)(simulated_population(U))
     return f
+
+
+def make_residuals(tests, space: Space, kind: str = "both", smooth_tau: Optional[float] = None,
+                   forward_mode: bool = True) -> Callable:
+    """`r(u) -> (residuals, ok)`: the loss of `make_objective(tests, space, ..., kind, smooth_tau)`
+    as one residual vector over the tests (`loss.residuals`: `sum(r**2)` is that loss, before its
+    failure penalty), for a least-squares solver (`refine_lm`). The tests built alike are solved
+    as one vmapped solve, as in the objective; `ok` says whether every test's solve succeeded."""
+    if kind not in LOSS_KINDS:
+        raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
+    simulated = simulate_tests(tests, space, forward_mode)
+
+    def r(u):
+        sims = simulated(u)
+        parts = [loss_residuals(t.target, fx, fz, kind, smooth_tau) for t, (fx, fz, _) in zip(tests, sims)]
+        ok = jnp.all(jnp.stack([jnp.asarray(s[2]) for s in sims]))
+        return jnp.concatenate(parts), ok
+
+    return r
+
+
+def make_force_residuals(tests, space: Space, forward_mode: bool = True) -> Callable:
+    """`r(u) -> (residuals, ok)`: simulated minus measured Fx and Fz (N) at every sample of each
+    test's window, test after test, Fx's then Fz's (`loss.force_residuals`): what
+    `jaxtyre.uncertainty` estimates the noise and the covariance from. `r.groups`: per residual,
+    its (test, channel) group, an index into `r.group_names` (`(test name, "Fx" | "Fz")`)."""
+    simulated = simulate_tests(tests, space, forward_mode)
+    groups, names = [], []
+    for t in tests:
+        n = int(np.count_nonzero(np.asarray(t.target.windows.test)))
+        for ch in ("Fx", "Fz"):
+            groups.append(np.full(n, len(names)))
+            names.append((t.name, ch))
+
+    def r(u):
+        sims = simulated(u)
+        parts = [x for t, (fx, fz, _) in zip(tests, sims) for x in force_residuals(t.target, fx, fz)]
+        ok = jnp.all(jnp.stack([jnp.asarray(s[2]) for s in sims]))
+        return jnp.concatenate(parts), ok
+
+    r.groups = np.concatenate(groups)
+    r.group_names = tuple(names)
+    return r
+
+
+def residual_jacobian(residuals: Callable) -> Callable:
+    """Jitted `u -> (r, J, ok)`: the residuals (`make_residuals`, `make_force_residuals`, built
+    with `forward_mode=True`) and their Jacobian `J[i, j] = d r_i / d u_j` by forward mode (one
+    pass carries the `d` tangents, as `value_and_grad_forward`)."""
+    def rj(u):
+        basis = jnp.eye(u.shape[0], dtype=u.dtype)
+        r, tangents, ok = jax.vmap(lambda v: jax.jvp(residuals, (u,), (v,), has_aux=True))(basis)
+        return r[0], tangents.T, ok[0]
+
+    return jax.jit(rj)
 
 
 def population_evaluator(objective: Callable, population: int):
@@ -816,6 +885,58 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
         bar.update(1)
     bar.close()
     return RefineResult(best_u, best_exact, history, evaluations, best_aux, stopped)
+
+
+#: the refinements `fit` offers: Levenberg-Marquardt on the residuals, Adam on the loss, none
+REFINERS = ("lm", "adam", "none")
+LM_RTOL, LM_ATOL = 1e-6, 1e-9  # optimistix's Cauchy termination, on z and on the residuals
+LM_EDGE = 1e-6  # the start's u is kept this far inside [0, 1] (z = logit(u) finite)
+LM_FAILED = 1e3  # a residual of a failed solve (the step is rejected: its loss is huge)
+
+
+def lm_solve(residuals: Callable, steps: int, rtol: float = LM_RTOL, atol: float = LM_ATOL) -> Callable:
+    r"""Jitted `u0 -> (u, smooth0, smooth, steps_taken, converged)`: Levenberg-Marquardt
+    (`optimistix.least_squares` with `optimistix.LevenbergMarquardt`, at most `steps` steps)
+    on `residuals(u) -> (r, ok)` (`make_residuals(..., forward_mode=True)`), the Jacobian by
+    forward mode (`jax.linearize`, every test's solve in one batch).
+
+    **Bounds.** The solver works in $z = \operatorname{logit} u$, $u = \sigma(z) = 1/(1 + e^{-z})$:
+    every iterate lies inside $[0, 1]$, and a coordinate near a bound moves ever less
+    ($du/dz = u (1 - u)$). The start is kept `LM_EDGE` inside the bounds. A failed solve's
+    residuals are `LM_FAILED` each (the trust region rejects the step and shrinks).
+    `smooth0`, `smooth`: the sum of squared residuals (the smooth loss) at the start and at
+    the result; `converged`: optimistix stopped on its tolerances (`rtol`, `atol`), not on
+    `steps`.
+    """
+    import optimistix as optx
+
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    def fn(z, _):
+        r, ok = residuals(jax.nn.sigmoid(z))
+        return jnp.where(ok & jnp.isfinite(r), r, LM_FAILED)
+
+    def run(u0):
+        z0 = jax.scipy.special.logit(jnp.clip(u0, LM_EDGE, 1.0 - LM_EDGE))
+        sol = optx.least_squares(fn, solver, z0, max_steps=steps, throw=False, options={"jac": "fwd"})
+        smooth0 = jnp.sum(fn(z0, None) ** 2)
+        smooth = jnp.sum(fn(sol.value, None) ** 2)
+        return (jax.nn.sigmoid(sol.value), smooth0, smooth, sol.stats["num_steps"],
+                sol.result == optx.RESULTS.successful)
+
+    return jax.jit(run)
+
+
+def refine_lm(solve: Callable, exact_one: Callable, u0) -> RefineResult:
+    """Levenberg-Marquardt from `u0` (`solve`: `lm_solve(...)`, compiled or not); the result's
+    exact loss and forces from `exact_one(u) -> (loss, forces)` (the fit's float64 evaluator).
+    History: the smooth loss at step 0 and at the last step."""
+    u, smooth0, smooth, n, converged = solve(jnp.asarray(u0, dtype=float))
+    u = np.asarray(u)
+    exact, forces = exact_one(u)
+    n = int(n)
+    return RefineResult(u, float(exact), [[0, float(smooth0)], [n, float(smooth)]], n + 3, forces,
+                        n if bool(converged) else None)
 
 
 def build_test(name: str, built, t, fx, fz, steady: Optional[float] = None) -> Test:

@@ -100,6 +100,41 @@ def loss(tg: Target, fx, fz, kind: str = "both", smooth_tau: float | None = None
     raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
 
 
+def residuals(tg: Target, fx, fz, kind: str = "both", smooth_tau: float | None = None):
+    r"""The loss as a residual vector: `sum(residuals(...)**2) == loss(...)` (a least-squares
+    solver's input, `identify.make_residuals`).
+
+    *peaks*: the 8 normalised peak differences and the 8 time differences, each over
+    $\sqrt 8$ (the times also times $\sqrt{w_t}$); *trace*: every sample's normalised Fx and Fz
+    difference in the test window times $\sqrt{1/(2N)}$ (samples outside it are left out);
+    *both*: the peaks' then the trace's.
+    """
+    if kind not in LOSS_KINDS:
+        raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
+    parts = []
+    if kind in ("peaks", "both"):
+        if smooth_tau is None:
+            v_s, t_s = exact_features(tg.t, fx, fz, tg.windows)
+            v_m, t_m = exact_features(tg.t, tg.fx, tg.fz, tg.windows)
+        else:
+            v_s, t_s = _smooth_by_channel(tg, fx, fz, smooth_tau)
+            v_m, t_m = _smooth_by_channel(tg, tg.fx, tg.fz, smooth_tau)
+        n = v_s.shape[0]
+        parts += [(v_s - v_m) / _scales(tg) / np.sqrt(n), np.sqrt(TIME_WEIGHT / n) * (t_s - t_m) / tg.t_imp]
+    if kind in ("trace", "both"):
+        idx = np.flatnonzero(np.asarray(tg.windows.test))
+        w = np.sqrt(0.5 / idx.size)
+        parts += [w * (fx[idx] - tg.fx[idx]) / tg.s_x, w * (fz[idx] - tg.fz[idx]) / tg.s_z]
+    return jnp.concatenate(parts)
+
+
+def force_residuals(tg: Target, fx, fz):
+    """`(rx, rz)`: the simulated minus measured Fx and Fz (N) at the samples of the test window
+    (the data the uncertainty's noise is estimated from: `jaxtyre.uncertainty`)."""
+    idx = np.flatnonzero(np.asarray(tg.windows.test))
+    return fx[idx] - tg.fx[idx], fz[idx] - tg.fz[idx]
+
+
 def nrmse(sim, meas) -> float:
     """Root-mean-square error over the measured range (fraction)."""
     sim, meas = np.asarray(sim), np.asarray(meas)

@@ -125,8 +125,11 @@ def model_comparison_figure(t, traces: dict, title: str, window=None) -> Figure:
     return fig
 
 
-def fit_figure(tests: list, history: list, refine_history: list) -> Figure:
-    """Measured vs fitted Fx, Fz for every test, and the loss history."""
+def fit_figure(tests: list, history: list, refine_history: list, uncertainty: dict | None = None,
+               initial: dict | None = None) -> Figure:
+    """Measured vs fitted Fx, Fz for every test, the loss history (search, then any refinement on
+    the same axis) and, with `uncertainty` (summary.json's: {name: value, std_log, ci95, ...}), the
+    fitted parameters' 95 % intervals over their values; `initial` {name: value} marks the start."""
     n = len(tests)
     fig = Figure(figsize=(10, 2.8 * (n + 1)))
     ax = fig.subplots(n + 1, 2, squeeze=False)
@@ -142,21 +145,63 @@ def fit_figure(tests: list, history: list, refine_history: list) -> Figure:
         ax[i, 0].set_xlabel("t [s]")
         ax[i, 1].set_xlabel("t [s]")
     h = np.asarray(history, dtype=float).reshape(-1, 5)
+    r = np.asarray(refine_history, dtype=float).reshape(-1, 2)
     a = ax[n, 0]
     if h.size:
         a.semilogy(h[:, 0], h[:, 1], label="best")
         a.semilogy(h[:, 0], np.minimum(h[:, 2], 1e3), label="mean (finite members)", alpha=0.6)
-    a.set_xlabel("generation")
+    if r.size:  # after the last generation, on the same axis
+        g0 = h[-1, 0] + 1 if h.size else 0
+        a.semilogy(g0 + r[:, 0], r[:, 1], marker="." if len(r) < 10 else None, color="C2",
+                   label="refinement (smooth loss, best start)")
+    a.set_xlabel("generation, then refinement step" if r.size else "generation")
     a.set_ylabel("loss")
     _legend(a, fontsize=7)
-    a = ax[n, 1]
-    r = np.asarray(refine_history, dtype=float).reshape(-1, 2)
-    if r.size:
-        a.semilogy(r[:, 0], r[:, 1])
-    a.set_xlabel("refinement step")
-    a.set_ylabel("smooth loss (best start)")
+    _intervals(ax[n, 1], uncertainty, initial)
     fig.tight_layout()
     return fig
+
+
+def _intervals(a, uncertainty: dict | None, initial: dict | None) -> None:
+    """The 95 % interval of every fitted parameter over its fitted value (log axis; a linear
+    coordinate over its value + 1), the start as a dot; undetermined ones hatched across."""
+    if not uncertainty:
+        a.text(0.5, 0.5, "no uncertainty", ha="center", va="center", transform=a.transAxes, color="0.5")
+        a.set_axis_off()
+        return
+    names = list(uncertainty)
+    y = np.arange(len(names))[::-1]
+    span = [1.0]
+    for e in uncertainty.values():
+        if e.get("ci95") and e["value"] and not e.get("linear"):
+            span += [e["ci95"][1] / e["value"], e["value"] / e["ci95"][0]]
+    top = min(max(2.0 * max(span), 1.2), 1e3)
+    for yi, n in zip(y, names):
+        e = uncertainty[n]
+        colour = "C2" if e["identifiable"] else "C1"
+        if not e["determined"]:
+            a.barh(yi, top - 1 / top, left=1 / top, height=0.5, color="none", edgecolor="0.5", hatch="//")
+        elif e.get("linear"):
+            lo, hi = e["ci95"]
+            a.plot([1.0 + lo - e["value"], 1.0 + hi - e["value"]], [yi, yi], color=colour, lw=4, solid_capstyle="butt")
+        else:
+            lo, hi = e["ci95"]
+            a.plot([lo / e["value"], hi / e["value"]], [yi, yi], color=colour, lw=4, solid_capstyle="butt")
+        if initial and n in initial and e["value"] and not e.get("linear"):
+            a.plot(np.clip(initial[n] / e["value"], 1 / top, top), yi, "o", color="0.3", ms=3)
+        if e["at_bound"]:
+            a.text(top, yi, f"at the {e['bound']} bound ", ha="right", va="center", fontsize=7, color="C3")
+    a.axvline(1.0, color="k", lw=0.5)
+    a.set_xscale("log")
+    a.set_xlim(1 / top, top)
+    steps = (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1e3) if top > 20 else (0.1, 0.2, 0.5, 0.8, 1.0, 1.25, 2.0, 5.0, 10.0)
+    ticks = [x for x in steps if 1 / top <= x <= top]
+    a.set_xticks(ticks, [f"{x:g}" for x in ticks])
+    a.set_xticks([], minor=True)
+    a.set_yticks(y)
+    a.set_yticklabels(names, fontsize=7)
+    a.set_xlabel("95 % interval / fitted value (dot: start; hatched: not determined)", fontsize=8)
+    a.set_title("uncertainty: green identifiable, orange not", fontsize=9)
 
 
 def rumble_figure(depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -> Figure:
@@ -305,8 +350,9 @@ def write_model_comparison_png(path: str, t, traces: dict, title: str, window=No
     save(model_comparison_figure(t, traces, title, window), path)
 
 
-def write_fit_png(path: str, tests: list, history: list, refine_history: list) -> None:
-    save(fit_figure(tests, history, refine_history), path)
+def write_fit_png(path: str, tests: list, history: list, refine_history: list, uncertainty: dict | None = None,
+                  initial: dict | None = None) -> None:
+    save(fit_figure(tests, history, refine_history, uncertainty, initial), path)
 
 
 def write_rumble_png(path: str, depths_mm, speeds_kmh, peak, rms, bands=(), title: str = "") -> None:

@@ -1,4 +1,4 @@
-"""The rigs as data, for every model: their names, the drive (a torque or slip-ratio step) and
+r"""The rigs as data, for every model: their names, the drive (a torque or slip-ratio step) and
 the quarter car (its parameters and its suspension law).
 
 How a model's tyre couples to a rig is the model's own (the rigid ring in
@@ -75,5 +75,5 @@ def suspension_force(m_body, k_susp, c_susp, rel, rel_v):
 
 
 def suspension_energy(m_body, k_susp, rel):
-    """The suspension's potential energy from the static state (J): $m_\mathrm{body} g\,\mathrm{rel} + k\,\mathrm{rel}^2/2$."""
+    r"""The suspension's potential energy from the static state (J): $m_\mathrm{body} g\,\mathrm{rel} + k\,\mathrm{rel}^2/2$."""
     return m_body * G * rel + 0.5 * k_susp * rel**2

@@ -135,14 +135,20 @@ def apply_overrides(
 
 
 def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None, header_comment: str = "",
-                      geometry: dict | None = None) -> None:
+                      geometry: dict | None = None, comments: dict | None = None) -> None:
     """Write `tyre` (and `qc`) as a flat TOML parameter file, atomically; `geometry` (the six
-    ratios) as its `[geometry]` table.
+    ratios) as its `[geometry]` table; `comments` {name: text}: a TOML comment after that name's
+    value on its line (`k_x = 1354447.0  # +- 3.1 %`; one line of text), nothing else changed.
 
     Values are written with `repr`, so `load_params_file` gives back exactly the
     same floats. The text goes to a temporary file in the same folder, which is
     then renamed over `path` (`os.replace`): a reader never sees half a file.
     """
+    notes = {n: _one_line(c) for n, c in (comments or {}).items()}
+
+    def noted(n, text):
+        return f"{text}  # {notes[n]}" if notes.get(n) else text
+
     lines = [f"# {line}".rstrip() for line in header_comment.splitlines()]
     lines.append("# jaxtyre parameter file: SI units, names as in jaxtyre.models.rigid_ring.params")
     # repr is the shortest text that reads back as the same double, and valid
@@ -153,11 +159,11 @@ def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None
         if qc is not None:
             values.update({n: getattr(qc, n) for n in QUARTER_CAR_NAMES})
         try:
-            lines += [f"{n} = {_checked(n, v)!r}" for n, v in values.items()]
+            lines += [noted(n, f"{n} = {_checked(n, v)!r}") for n, v in values.items()]
             if geometry:
                 lines += ["", "# the enveloping geometry, dimensionless (MF-Swift's [CONTACT_PATCH] form): the cams",
                           "# and the contact half length above are rebuilt from it at the run's load", "[geometry]"]
-                lines += [f"{n} = {_checked(n, geometry[n])!r}" for n in RATIO_NAMES]
+                lines += [noted(n, f"{n} = {_checked(n, geometry[n])!r}") for n in RATIO_NAMES]
         except ValueError as e:
             raise ValueError(f"{target}: not written: {e}") from None
     else:  # another model's parameters (the flexible ring's): every field, as it is
@@ -166,7 +172,7 @@ def write_params_file(path, tyre: TyreParams, qc: QuarterCarParams | None = None
             v = int(v) if isinstance(v, int) else float(v)
             if not math.isfinite(v):
                 raise ValueError(f"{target}: not written: {n} = {v!r} must be finite")
-            lines.append(f"{n} = {v!r}")
+            lines.append(noted(n, f"{n} = {v!r}"))
     text = "\n".join(lines) + "\n"
 
     folder = os.path.dirname(os.path.abspath(target))
