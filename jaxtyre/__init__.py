@@ -14,47 +14,32 @@ jt.modes(b)
 Importing switches JAX to float64 and does nothing else: stiffnesses span 1 to 1e8 and the
 identification loss compares forces of order 1e3 N to within 1e-3 N (`JAXTYRE_FLOAT32=1` leaves
 JAX in float32, only to measure what float32 would buy). It sets no environment variable and
-no XLA flag, reads no file, and imports the rest of jaxtyre on first use of a name.
-`jaxtyre.cpu.configure()` makes the settings the command line uses (Equinox's checks as NaN,
-so the persistent compilation cache can hold the programs; 512-bit vectors on AVX-512 CPUs):
-call it first in a script or notebook that runs many fits.
+no XLA flag and reads no file. `jaxtyre.cpu.configure()` makes the settings the command line
+uses (Equinox's checks as NaN, so the persistent compilation cache can hold the programs;
+512-bit vectors on AVX-512 CPUs, if JAX's backend has not started yet): call it first in a
+script or notebook that runs many fits.
 """
 
-import importlib as _importlib
 import os as _os
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", _os.environ.get("JAXTYRE_FLOAT32", "0") != "1")
 
-#: name -> the module that defines it (imported on first use: `import jaxtyre` stays light)
-_EXPORTS = {
-    "AbstractTyreModel": ".model", "Built": ".model", "modes": ".model",
-    "MODEL_NAMES": ".models", "build": ".models", "get_model": ".models", "register": ".models",
-    "Scenario": ".scenario", "Trace": ".trace",
-    "Jacobian": ".jacobian", "jacobian": ".jacobian",
-    "Measurement": ".measurement", "read_measurement": ".measurement",
-    "FitResult": ".fit", "fit": ".fit",
-    "TyreParams": ".models.rigid_ring.params", "QuarterCarParams": ".models.rigid_ring.params",
-    "PARAM_NAMES": ".models.rigid_ring.params", "QUARTER_CAR_NAMES": ".models.rigid_ring.params",
-    "TYRE_NAMES": ".models.rigid_ring.tyres", "tyre": ".models.rigid_ring.tyres",
-}
-#: submodules reachable as attributes (`jt.cosim.step`, `jt.cpu.configure`)
-_MODULES = {"cosim": ".models.rigid_ring.cosim", "cpu": ".cpu"}
+from . import cpu  # noqa: E402  (jt.cpu.configure())
+from .fit import FitResult, fit  # noqa: E402
+from .jacobian import Jacobian, jacobian  # noqa: E402
+from .measurement import Measurement, read_measurement  # noqa: E402
+from .model import AbstractTyreModel, Built, modes  # noqa: E402
+from .models import MODEL_NAMES, build, get_model, register  # noqa: E402
+from .models.rigid_ring import cosim  # noqa: E402  (the co-simulation step interface: jt.cosim.init / step)
+from .models.rigid_ring.params import PARAM_NAMES, QUARTER_CAR_NAMES, QuarterCarParams, TyreParams  # noqa: E402
+from .models.rigid_ring.tyres import TYRE_NAMES, tyre  # noqa: E402
+from .scenario import Scenario  # noqa: E402
+from .trace import Trace  # noqa: E402
 
-__all__ = sorted(list(_EXPORTS) + ["cosim"])
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(_importlib.import_module(_EXPORTS[name], __name__), name)
-    elif name in _MODULES:
-        value = _importlib.import_module(_MODULES[name], __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__all__ = [
+    "AbstractTyreModel", "Built", "FitResult", "Jacobian", "MODEL_NAMES", "Measurement", "PARAM_NAMES",
+    "QUARTER_CAR_NAMES", "QuarterCarParams", "Scenario", "TYRE_NAMES", "Trace", "TyreParams", "build",
+    "cosim", "cpu", "fit", "get_model", "jacobian", "modes", "read_measurement", "register", "tyre",
+]

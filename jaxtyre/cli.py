@@ -499,16 +499,17 @@ def _write_fit(a, r, t0) -> None:
 
 def _print_uncertainty(s) -> None:
     """The fitted parameters' 1-sigma errors and 95 % intervals as a short table (summary.json 'uncertainty')."""
+    from .uncertainty import spread
+
     u = s["uncertainty"]
     width = max(len(n) for n in u)
     print("  uncertainty (1 sigma of ln value; 95 % interval):")
     for n, e in u.items():
         if not e["determined"]:
-            note = "not determined"
+            note = f"{'not determined':>24s}  {'':21s}"
         else:
             lo, hi = e["ci95"]
-            sd = f"+- {e['std_log']:.3g}" if e.get("linear") else f"+- {100 * e['std_log']:5.2g} %"
-            note = f"{sd:>11s}  [{lo:.4g}, {hi:.4g}]"
+            note = f"{spread(e['std_log'], e.get('linear')):>24s}  {f'[{lo:.4g}, {hi:.4g}]':21s}"
         flag = f"at the {e['bound']} bound" if e["at_bound"] else "identifiable" if e["identifiable"] else \
             "not identifiable"
         print(f"    {n:{width}s} {e['value']:11.5g} {note}  {flag}")

@@ -306,8 +306,8 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
         starts_shape = jax.ShapeDtypeStruct((max(1, opts.n_starts), space.dim), jnp.result_type(float))
         step = CompileAhead(refine_step(smooth), starts_shape)
     elif method == "lm":  # Levenberg-Marquardt on the smooth loss's residuals, compiled while the search runs
-        step = CompileAhead(lm_solve(make_residuals(tests, space, opts.loss, smooth_tau=opts.tau_rel),
-                                     opts.refine_steps), one_shape)
+        lm = lm_solve(make_residuals(tests, space, opts.loss, smooth_tau=opts.tau_rel), opts.refine_steps)
+        step = CompileAhead(lm, one_shape)
     # so does the residual Jacobian the uncertainty is estimated from
     force_residuals = make_force_residuals(tests, space) if opts.uncertainty else None
     jac = CompileAhead(residual_jacobian(force_residuals), one_shape) if opts.uncertainty else None
@@ -328,7 +328,7 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
         u_best, loss_best, forces_best = u0, loss_initial, forces_initial
     refined = None
     if method == "lm":
-        refined = refine_lm(step.result(), evaluate_one, u_best)
+        refined = refine_lm(step.result(), evaluate_one, u_best, log=lm.log)
     elif method == "adam":
         _positive_int("refine-patience", opts.refine_patience, 0)
         # the best member and the next best distinct draws are the starts (one vmapped call)

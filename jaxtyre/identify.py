@@ -889,7 +889,7 @@ def refine(smooth_objective, exact_objective, starts, steps: int, lr: float = 3e
 
 #: the refinements `fit` offers: Levenberg-Marquardt on the residuals, Adam on the loss, none
 REFINERS = ("lm", "adam", "none")
-LM_RTOL, LM_ATOL = 1e-6, 1e-9  # optimistix's Cauchy termination, on z and on the residuals
+LM_RTOL, LM_ATOL = 1e-4, 1e-5  # optimistix's Cauchy termination, on z and on the scaled residuals
 LM_EDGE = 1e-6  # the start's u is kept this far inside [0, 1] (z = logit(u) finite)
 LM_FAILED = 1e3  # a residual of a failed solve (the step is rejected: its loss is huge)
 
@@ -904,39 +904,67 @@ def lm_solve(residuals: Callable, steps: int, rtol: float = LM_RTOL, atol: float
     every iterate lies inside $[0, 1]$, and a coordinate near a bound moves ever less
     ($du/dz = u (1 - u)$). The start is kept `LM_EDGE` inside the bounds. A failed solve's
     residuals are `LM_FAILED` each (the trust region rejects the step and shrinks).
+
+    **Scale.** The residuals are divided by their norm at the start, so that the sum of squares
+    starts at 1: optimistix's damping starts at $\lambda = 1$ against $J^T J$, and the loss's
+    own scale (1e-4 for a test fitted to its noise) would make the first steps gradient-descent
+    steps a hundred times too short. The tolerances `rtol`, `atol` apply to $z$ and to these
+    scaled residuals.
     `smooth0`, `smooth`: the sum of squared residuals (the smooth loss) at the start and at
     the result; `converged`: optimistix stopped on its tolerances (`rtol`, `atol`), not on
-    `steps`.
+    `steps`. The returned function's `log` list receives `(step, scaled loss of the last
+    accepted iterate)` from every step as it runs (a host callback of optimistix's `verbose`;
+    `refine_lm` turns it into the history).
     """
     import optimistix as optx
 
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    log = []
 
-    def fn(z, _):
+    def record(k, loss):
+        log.append((int(k), float(loss)))
+
+    def verbose(**kw):  # optimistix hands each step's numbers here, traced
+        jax.debug.callback(record, kw["num_steps"][1], kw["loss_last_accepted_step"][1])
+
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol, verbose=verbose)
+
+    def fn(z, scale):
         r, ok = residuals(jax.nn.sigmoid(z))
-        return jnp.where(ok & jnp.isfinite(r), r, LM_FAILED)
+        return jnp.where(ok & jnp.isfinite(r), r, LM_FAILED) * scale
 
     def run(u0):
         z0 = jax.scipy.special.logit(jnp.clip(u0, LM_EDGE, 1.0 - LM_EDGE))
-        sol = optx.least_squares(fn, solver, z0, max_steps=steps, throw=False, options={"jac": "fwd"})
-        smooth0 = jnp.sum(fn(z0, None) ** 2)
-        smooth = jnp.sum(fn(sol.value, None) ** 2)
+        smooth0 = jnp.sum(fn(z0, 1.0) ** 2)
+        scale = 1.0 / jnp.sqrt(jnp.maximum(smooth0, 1e-300))
+        sol = optx.least_squares(fn, solver, z0, args=scale, max_steps=steps, throw=False, options={"jac": "fwd"})
+        smooth = jnp.sum(fn(sol.value, 1.0) ** 2)
         return (jax.nn.sigmoid(sol.value), smooth0, smooth, sol.stats["num_steps"],
                 sol.result == optx.RESULTS.successful)
 
-    return jax.jit(run)
+    out = jax.jit(run)
+    out.log = log
+    return out
 
 
-def refine_lm(solve: Callable, exact_one: Callable, u0) -> RefineResult:
+def refine_lm(solve: Callable, exact_one: Callable, u0, log: Optional[list] = None) -> RefineResult:
     """Levenberg-Marquardt from `u0` (`solve`: `lm_solve(...)`, compiled or not); the result's
     exact loss and forces from `exact_one(u) -> (loss, forces)` (the fit's float64 evaluator).
-    History: the smooth loss at step 0 and at the last step."""
+    History: the smooth loss of the last accepted iterate at every step (from `log`, the
+    `lm_solve(...).log` list; without it the start and the end only)."""
+    log = getattr(solve, "log", None) if log is None else log
+    if log is not None:
+        log.clear()
     u, smooth0, smooth, n, converged = solve(jnp.asarray(u0, dtype=float))
     u = np.asarray(u)
+    smooth0, n = float(smooth0), int(n)
     exact, forces = exact_one(u)
-    n = int(n)
-    return RefineResult(u, float(exact), [[0, float(smooth0)], [n, float(smooth)]], n + 3, forces,
-                        n if bool(converged) else None)
+    steps = {0: smooth0}
+    for k, scaled in sorted(log or ()):
+        if k >= 1:  # optimistix's loss is half the sum of squares of the residuals scaled to 1 at the start
+            steps[k] = 2.0 * scaled * smooth0
+    steps[n] = float(smooth)
+    history = [[k, v] for k, v in sorted(steps.items())]
+    return RefineResult(u, float(exact), history, n + 3, forces, n if bool(converged) else None)
 
 
 def build_test(name: str, built, t, fx, fz, steady: Optional[float] = None) -> Test:

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .batching import same_leaf
-from .constants import KMH
+from .constants import kmh_to_ms_by_factor
 from .trace import Trace
 
 __all__ = ["AbstractTyreModel", "Built", "Trace", "modes", "solve_stacked", "solve_stacked_flat", "stack_groups",
@@ -108,7 +108,7 @@ class Built(eqx.Module):
 
     def rig_at(self, speed_kmh):
         """The rig at another speed (km/h; may be a JAX value)."""
-        return self.model.rig_at(self, jnp.asarray(speed_kmh, dtype=float) * KMH)
+        return self.model.rig_at(self, kmh_to_ms_by_factor(jnp.asarray(speed_kmh, dtype=float)))
 
     @property
     def speed_range_kmh(self) -> tuple[float, float]:

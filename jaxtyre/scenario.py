@@ -12,6 +12,7 @@ import math
 import numbers
 from typing import Optional
 
+from .constants import kmh_to_ms
 from .rigs import RIG_NAMES, Drive
 from .trace import DEFAULT_SAMPLE_RATE
 
@@ -61,7 +62,7 @@ class Scenario:
 
     @property
     def speed(self) -> float:
-        return self.speed_kmh / 3.6
+        return kmh_to_ms(self.speed_kmh)
 
     def drive(self):
         """The rig's [`jaxtyre.rigs.Drive`][]: a torque or a slip-ratio step, or None (free rolling)."""

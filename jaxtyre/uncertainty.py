@@ -44,13 +44,15 @@ end; the linearisation assumes an interior optimum, so the interval there is not
 `identifiable`: determined, not at a bound, and `std_log` < `STD_LOG_MAX` (0.1, about
 10 % relative at one sigma; a linear coordinate: std < 0.05 of its bound range $h_j - l_j$).
 
-**Free directions.** Every right singular vector $v_k$ that is undetermined, or whose
-standard deviation $1/s_k$ exceeds `STD_FREE` (1.0 in ln units: the data pin that
-combination to no better than a factor $e$), as a combination of ln-parameters scaled so
-that its largest coefficient is +1, naming the parameters whose coefficient is at least
-`LEAD` (0.2) in size: "k_cr: not determined", "k_theta and c_theta: only ln k_theta +
-0.98 ln c_theta is determined" (the combination within the pair orthogonal to the free one),
-"ln a - 0.52 ln b + 0.31 ln c is not determined".
+**Free directions.** Every determined right singular vector $v_k$ whose standard deviation
+$1/s_k$ exceeds `STD_FREE` (1.0 in ln units: the data pin that combination to no better
+than a factor $e$), then the undetermined subspace in the basis that names the fewest
+parameters (`sparse_basis`; its SVD basis is any rotation of it). Each is a combination of
+ln-parameters scaled so that its largest coefficient is +1, naming the parameters whose
+coefficient is at least `LEAD` (0.2) in size: "k_cr: not determined", "k_theta and c_theta:
+only ln k_theta + 0.98 ln c_theta is determined" (the combination within the pair orthogonal
+to the free one), "ln a - 0.52 ln b + 0.31 ln c is not determined"; a poorly determined one
+gives its std.
 
 This is the local (Gauss-Newton) picture at the result: it assumes the result is the
 least-squares optimum of these residuals, the noise independent between samples, and the
@@ -99,6 +101,28 @@ def _null_completion(vt, p: int):
     return np.vstack([vt, q[:, vt.shape[0]:].T])
 
 
+def sparse_basis(M):
+    """A basis of the row space of `M` (m x p) in reduced row echelon form with complete pivoting:
+    each row 1 at its own pivot column and 0 at the others' (the undetermined directions are a
+    subspace, their SVD basis any rotation of it: this one names as few parameters as it can)."""
+    M = np.array(M, dtype=float)
+    m, p = M.shape
+    free_cols = np.ones(p, bool)
+    for i in range(m):
+        sub = np.abs(M[i:, :]) * free_cols
+        r, c = np.unravel_index(int(np.argmax(sub)), sub.shape)
+        if sub[r, c] == 0.0:
+            return M[:i]
+        M[[i, i + r]] = M[[i + r, i]]
+        M[i] /= M[i, c]
+        for k in range(m):
+            if k != i:
+                M[k] -= M[k, c] * M[i]
+        M[np.abs(M) < 1e-12] = 0.0
+        free_cols[c] = False
+    return M
+
+
 def _term(name: str, c: float, first: bool, linear: bool) -> str:
     sym = name if linear else f"ln {name}"
     mag = abs(c)
@@ -109,7 +133,9 @@ def _term(name: str, c: float, first: bool, linear: bool) -> str:
 
 
 def _combination(coefs: dict, linear: dict) -> str:
-    return "".join(_term(n, c, i == 0, linear[n]) for i, (n, c) in enumerate(coefs.items()))
+    """`coefs` {name: coefficient} as text, the largest coefficient first."""
+    items = sorted(coefs.items(), key=lambda kv: -abs(kv[1]))
+    return "".join(_term(n, c, i == 0, linear[n]) for i, (n, c) in enumerate(items))
 
 
 def _unit_lead(v):
@@ -135,10 +161,10 @@ def free_direction(v, names, linear, std, undetermined: bool, lead: float = LEAD
         det = _unit_lead(np.array([coefs[b], -coefs[a]]))  # orthogonal to the free one, in the pair
         only = _combination({a: float(det[0]), b: float(det[1])}, linear)
         text = f"{a} and {b}: only {only} is determined" if undetermined else \
-            f"{a} and {b}: {_combination(coefs, linear)} has std {std_text} (only {only} is well determined)"
+            f"{a} and {b}: {_combination(coefs, linear)} is poorly determined (std {std_text})"
     else:
         text = f"{_combination(coefs, linear)} is not determined" if undetermined else \
-            f"{_combination(coefs, linear)} has std {std_text} (poorly determined)"
+            f"{_combination(coefs, linear)} is poorly determined (std {std_text})"
     return {"text": text, "combination": coefs, "std_log": std, "undetermined": bool(undetermined)}
 
 
@@ -207,11 +233,10 @@ def summarise(J, r, groups, names, values, u, dx_du, linear=None, group_names=No
                 row.append(float(np.clip(C[i, j] / d, -1.0, 1.0)) if d > 0 else None)
         corr.append(row)
 
-    free = []
-    for k in range(p):
-        sd = math.inf if s[k] == 0 else 1.0 / float(s[k])
-        if undet[k] or sd > STD_FREE:
-            free.append(free_direction(vt[k], names, linear, None if undet[k] else sd, bool(undet[k])))
+    free = [free_direction(v, names, linear, 1.0 / float(s[k]), False) for k, v in enumerate(vt)
+            if not undet[k] and 1.0 / float(s[k]) > STD_FREE]
+    if undet.any():  # the undetermined subspace in its sparsest basis (its SVD basis is any rotation of it)
+        free += [free_direction(v, names, linear, None, True) for v in sparse_basis(vt[undet])]
 
     labels = list(group_names) if group_names is not None else [str(g) for g in range(sigma.size)]
     return {
@@ -235,8 +260,15 @@ def comment(entry: dict) -> str:
         return f"at the {entry['bound']} bound"
     if not entry["determined"]:
         return "not determined by these tests"
-    s = entry["std_log"]
-    if entry["linear"]:
-        return f"+- {s:.3g} (1 sigma)"
+    return spread(entry["std_log"], entry["linear"]) + " (1 sigma)"
+
+
+def spread(s: float, linear: bool = False) -> str:
+    """A standard deviation as words: of ln theta below 0.5 as a percentage (`+- 3.1 %`), beyond
+    as a factor either way (`a factor 6 either way`, e^s); a linear coordinate's as it is."""
+    if linear:
+        return f"+- {s:.3g}"
+    if s >= 0.5:
+        return f"a factor {math.exp(min(s, 700.0)):.2g} either way"
     pct = 100.0 * s
-    return f"+- {pct:.0f} % (1 sigma)" if pct >= 10 else f"+- {pct:.2g} % (1 sigma)"
+    return f"+- {pct:.0f} %" if pct >= 10 else f"+- {pct:.2g} %"

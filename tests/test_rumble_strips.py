@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import jaxtyre  # noqa: F401  (float64)
-from jaxtyre import road
+from jaxtyre import features, road
 from jaxtyre.experiments import EXPERIMENTS
 from jaxtyre.experiments import rumble_strips as R
 from jaxtyre.models.rigid_ring.equations import RRT10
@@ -62,6 +62,27 @@ def test_groove_geometry_is_the_milling_drum_arc():
         lands = np.all(np.abs(x[:, None] - centres[None, :]) > w / 2 + 1e-9, axis=1)
         assert np.all(z[lands] == 0.0) and z.min() == pytest.approx(-d, abs=1e-12)
         assert prof.x0 == pytest.approx(-R.X_LEAD, abs=1e-12)  # flat lead-in, first edge at x = 0
+
+
+def test_case_speed_is_the_scenarios_and_the_batch_split_pads_and_restores():
+    """A case's speed (m/s) is its build's, bit for bit (one km/h conversion, `constants.kmh_to_ms`); the
+    batch split (`sharding.shard_batch`) pads to the device count by repeating the last member and
+    `unshard` gives back the members unchanged."""
+    from jaxtyre.constants import KMH, kmh_to_ms, kmh_to_ms_by_factor, ms_to_kmh
+    from jaxtyre.sharding import pad_batch, padded_size, shard_batch, unshard
+
+    for c in R.CASES:
+        assert c.speed == Scenario(speed_kmh=c.speed_kmh).speed == c.speed_kmh / 3.6
+        assert kmh_to_ms_by_factor(c.speed_kmh) == c.speed_kmh * KMH and ms_to_kmh(c.speed) == c.speed * 3.6
+    assert kmh_to_ms(np.array([36.0]))[0] == 10.0
+    n_dev = len(jax.devices())
+    tree = {"a": np.arange(15.0).reshape(5, 3), "b": np.arange(5)}
+    padded = pad_batch(tree, 8)
+    assert padded["a"].shape == (8, 3) and np.array_equal(padded["a"][5:], np.repeat(tree["a"][-1:], 3, axis=0))
+    placed, n = shard_batch(tree)
+    assert n == 5 and np.shape(placed["a"])[0] == (padded_size(5) if n_dev > 1 else 5) and padded_size(5) % n_dev == 0
+    back = unshard(placed, n)
+    assert np.array_equal(back["a"], tree["a"]) and np.array_equal(back["b"], tree["b"])
 
 
 def test_groove_count_fills_the_duration_and_the_window_fits():
@@ -218,8 +239,10 @@ def test_band_pass_sections_are_scipys_butterworth():
     ref = np.vstack([signal.butter(2, R.BAND_HZ[0], "highpass", fs=FS, output="sos"),
                      signal.butter(2, R.BAND_HZ[1], "lowpass", fs=FS, output="sos")])
     assert np.max(np.abs(sos - ref)) < 1e-14
+    for kind, f_c in (("highpass", 3.0), ("lowpass", 700.0)):  # features.butter2 is scipy's second-order butter
+        assert np.max(np.abs(features.butter2(kind, f_c, FS) - signal.butter(2, f_c, kind, fs=FS, output="sos")[0])) < 1e-14
     # the 0.5 Hz section's poles sit 1e-3 from z = 1: its steady state is ill-conditioned (1 + a1 ~ 1e-3)
-    assert np.max(np.abs(R.sosfilt_zi(sos) - signal.sosfilt_zi(ref))) < 1e-9
+    assert np.max(np.abs(features.sosfilt_zi(sos) - signal.sosfilt_zi(ref))) < 1e-9
     # the prewarped bilinear Butterworth pair, closed form: |H|^2 = 1 / (1 + (T_lo/T)^4) / (1 + (T/T_hi)^4),
     # T = tan(pi f / fs); forward and backward it is |H|^2 (zero phase), 1/2 at both corners
     f = np.array([R.BAND_HZ[0], 2.0, 60.0, R.BAND_HZ[1], 500.0])
@@ -231,6 +254,8 @@ def test_band_pass_sections_are_scipys_butterworth():
 
 
 def test_zero_phase_filter_equals_scipy_sosfiltfilt():
+    """`features.sosfiltfilt` (the one zero-phase filter; scipy is not a run-time dependency) against scipy's,
+    with scipy's default padding, another pad length and none, and the study's metric filter."""
     from scipy import signal
 
     rng = np.random.default_rng(7)
@@ -238,8 +263,14 @@ def test_zero_phase_filter_equals_scipy_sosfiltfilt():
     x = rng.standard_normal((3, t.size)) + 2.0 + 5.0 * np.sin(2 * np.pi * 0.2 * t)  # offset, drift, noise
     sos = R.band_sections(FS)
     ref = signal.sosfiltfilt(sos, x)  # scipy's default: odd extension, each pass from its first sample's steady state
-    assert np.max(np.abs(R.sosfiltfilt(sos, x) - ref)) < 1e-9 * np.max(np.abs(ref))
-    assert np.max(np.abs(R.sosfiltfilt(sos, x[1]) - ref[1])) < 1e-9 * np.max(np.abs(ref))
+    assert np.max(np.abs(features.sosfiltfilt(sos, x) - ref)) < 1e-9 * np.max(np.abs(ref))
+    assert np.max(np.abs(features.sosfiltfilt(sos, x[1]) - ref[1])) < 1e-9 * np.max(np.abs(ref))
+    for padlen in (0, 40):
+        ref_p = signal.sosfiltfilt(sos, x, padlen=padlen)
+        assert np.max(np.abs(features.sosfiltfilt(sos, x, padlen=padlen) - ref_p)) < 1e-9 * np.max(np.abs(ref_p))
+    y, zf = features.sosfilt(sos, x, features.sosfilt_zi(sos)[:, None, :] * x[:, :1])  # one pass, its final state
+    y_ref, zf_ref = signal.sosfilt(sos, x, zi=signal.sosfilt_zi(sos)[:, None, :] * x[:, :1])
+    assert np.max(np.abs(y - y_ref)) < 1e-9 * np.max(np.abs(y_ref)) and np.max(np.abs(zf - zf_ref)) < 1e-6
     # the metric's filter: the record between rests (zeros), filtered without further padding
     n = R.band_pad(FS)
     assert n == int(np.ceil(3 * np.sqrt(2) * FS / (2 * np.pi * R.BAND_HZ[0])))
@@ -287,14 +318,15 @@ def test_flexring_block_road_cut_equals_the_shorter_strip():
     from jaxtyre.models.flexring.scenario import contact_road
 
     pitch = 4.2e-3
-    x0, rows = R.flex_roads(0.015, [2, 4], R.DEFAULT_PERIOD, pitch)
-    for n, row in zip((2, 4), rows):
+    longest = contact_road(R.strip_profile(0.015, 4, R.DEFAULT_PERIOD), pitch)
+    cut = R.cut_block_roads(longest, [2, 4], R.DEFAULT_PERIOD)
+    for n, r in zip((2, 4), cut):
         ref = contact_road(R.strip_profile(0.015, n, R.DEFAULT_PERIOD), pitch)
-        assert float(ref.x0) == pytest.approx(x0, abs=1e-12)
-        z = np.zeros(row.size)
+        assert float(ref.x0) == pytest.approx(r.x0, abs=1e-12) and r.dx == ref.dx
+        z = np.zeros(r.z.size)
         z[: ref.z.size] = np.asarray(ref.z)
-        assert np.max(np.abs(row - z)) < 1e-15
-    assert rows[0].min() < -0.010  # a block (4.2 mm) reaches most of the way down a 15 mm groove
+        assert np.max(np.abs(np.asarray(r.z) - z)) < 1e-15
+    assert cut[0].z.min() < -0.010  # a block (4.2 mm) reaches most of the way down a 15 mm groove
 
 
 def test_flexring_body_bounce_matches_the_two_dof_closed_form(study):
@@ -303,31 +335,33 @@ def test_flexring_body_bounce_matches_the_two_dof_closed_form(study):
     car built by hand from the corner's masses, spring, damper and the ring's own tangent vertical stiffness
     (two static solves at the load +-2 %). (At walking speed the blocks' stick in the patch makes the ring's
     vertical spring hysteretic: the decay is then no longer one linear mode.)"""
+    import dataclasses
+
     import jax.numpy as jnp
-    from jaxtyre.models.flexring.integrator import FlexRig
-    from jaxtyre.models.flexring.equations import BODY_Z
+    from jaxtyre.models.flexring.equations import BODY_Z, ContactRoad
+    from jaxtyre.models.flexring.model import FlexStart
     from jaxtyre.models.flexring.static import static_solve
     from jaxtyre.models.flexring.tyres import flat_road
 
     pf = R.flex_van(FLEX_SEG)
     q = R.NOMINAL_CORNER
-    m_rim = q.m_unsprung - float(pf.belt_mass)
-    load = (m_rim + q.m_body) * G
+    V = 10.0
+    rig = R.flex_rig(pf, q, V, 0.0)  # the rim carries the unsprung mass less the belt
+    load = float(rig.load)
+    assert float(rig.m_rim) == pytest.approx(q.m_unsprung - float(pf.belt_mass), rel=1e-15)
+    assert load == pytest.approx((q.m_unsprung - float(pf.belt_mass) + q.m_body) * G, rel=1e-15)
     dF = 0.02 * load
     d = [static_solve(pf, flat_road(), load + s * dF)[1]["deflection_m"] for s in (-1, 1)]
     k_t = 2 * dF / (d[1] - d[0])
     assert 0.8 * K_TYRE < k_t < 1.3 * K_TYRE  # the ring carries the van near the seed's 190 N/mm
-    dt = study[1]["flexring"]["dt"]  # the library's stable step for this ring (`flex_step`)
-    V = 10.0
-    q0, qd0 = R.flex_start(pf, load, V, 0.0)
-    qd0 = qd0.at[BODY_Z].set(0.2)
+    dt = study[1]["flexring"]["dt"]  # the library's stable step for this ring (`static_and_step`)
     duration = 1.6
-    f = R.flex_batch_simulator(FLEX_SEG, pf.n_blocks, duration, FS, dt, -1.0, 0.01)
-    rig = FlexRig(True, *(jnp.asarray([v]) for v in (V, m_rim, q.m_body, q.k_susp, q.c_susp, load, 0.0, 0.0)))
-    stack = lambda x: jnp.asarray(x)[None]  # noqa: E731
-    pb = R._stack([pf])
-    az, fz, az_body, ok = f(pb, jnp.zeros((1, 400)), stack(q0), stack(qd0), rig)
-    assert bool(ok[0])
+    shape = static_solve(pf, flat_road(), load, spin=V / float(pf.r_belt))[0]
+    fb = R.flex_batch([pf], [rig], [ContactRoad(-1.0, 0.01, jnp.zeros(400))], [shape], duration, FS, dt)
+    fb = dataclasses.replace(fb, start=FlexStart(fb.start.q0, fb.start.qd0.at[:, BODY_Z].set(0.2)))  # kicked up
+    tr = fb()
+    assert len(fb) == 1 and bool(tr.ok[0])
+    az_body = np.asarray(tr.az_body)
     t = np.linspace(0.0, duration, az_body.shape[1])
     sel = t > 0.3  # the wheel hop (~11 Hz, zeta ~0.45) has died out
     # 2-DOF: body m_s on k_s, c_s over m_u (rim + belt) on the tyre k_t (its damping hardly touches the body mode)
@@ -393,6 +427,7 @@ def test_flexring_batch_equals_a_single_run(study):
     import jax
     from jaxtyre.models.flexring.scenario import contact_road
     from jaxtyre.models.flexring.integrator import RigSpec, make_flex_simulator, rolling_start
+    from jaxtyre.models.flexring.params import block_pitch
     from jaxtyre.models.flexring.static import static_solve
     from jaxtyre.models.flexring.tyres import flat_road
 
@@ -404,7 +439,7 @@ def test_flexring_batch_equals_a_single_run(study):
     pf = R.flex_van(FLEX_SEG)
     q = R.NOMINAL_CORNER
     m_rim = q.m_unsprung - float(pf.belt_mass)
-    road = contact_road(R.strip_profile(c.depth, cr.n_grooves, R.DEFAULT_PERIOD), R.block_pitch(pf))
+    road = contact_road(R.strip_profile(c.depth, cr.n_grooves, R.DEFAULT_PERIOD), block_pitch(pf))
     spin = c.speed / float(pf.r_belt)
     q0, _ = static_solve(pf, flat_road(), (m_rim + q.m_body) * G, x_r=cr.x_start, spin=spin)  # at its own start
     rig = RigSpec(True, c.speed, m_rim, q.m_body, q.k_susp, q.c_susp)

@@ -111,12 +111,12 @@ from ..features import butter2, sosfiltfilt
 from ..model import stacked_solve
 from ..models import build, get_model
 from ..models.rigid_ring.equations import RRT10, G
-from ..models.rigid_ring.params import QuarterCarParams
 from ..models.rigid_ring.rigs import QuarterCar
 from ..models.rigid_ring.simulate import DEFAULT_DT, Solver
 from ..models.rigid_ring.step import cheapest_step, fastest_rate, rkc_stages, spectrum
 from ..models.rigid_ring.tyres import (FREY, REFERENCE_LOADS, TNO, VAN, damper_from_ratio, series, tyre,
                                        vertical_modes)
+from ..rigs import QuarterCarParams
 from ..road import DEFAULT_DX, EffectiveRoad, Profile, envelope, groove_radius, rumble
 from ..scenario import Scenario
 from ..sharding import padded_size, shard_batch, unshard
@@ -780,9 +780,9 @@ def flex_batch(rings, rigs, roads, shapes, duration: float, sample_rate: float, 
 
     pf = rings[0]
     b = build(Scenario(model="flexring", tyre=TYRE, road="flat", speed_kmh=ms_to_kmh(float(rigs[0].speed)),
-                       load=float(rigs[0].load), duration=duration, sample_rate=sample_rate, dt=dt,
+                       load=float(rigs[0].load), duration=duration, sample_rate=sample_rate,
                        segments=pf.n_seg, blocks=pf.n_blocks))
-    return build_batch(b, params=list(rings), rigs=list(rigs), roads=list(roads), shapes=list(shapes), dt=b.dt,
+    return build_batch(b, params=list(rings), rigs=list(rigs), roads=list(roads), shapes=list(shapes), dt=dt,
                        pad=True, shared_params=False)
 
 

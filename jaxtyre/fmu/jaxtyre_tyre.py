@@ -86,14 +86,16 @@ class JaxtyreTyre(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output, description=what))
 
     def exit_initialization_mode(self):
-        from ..models.rigid_ring import cosim
-        from ..models.rigid_ring.load import load_tyre
-        from ..models.rigid_ring.roads import build_road
-        from ..scenario import Scenario, check_common
+        # absolute imports: this file runs inside the FMU, outside the jaxtyre package
+        from jaxtyre.models.rigid_ring import cosim
+        from jaxtyre.models.rigid_ring.load import load_tyre
+        from jaxtyre.models.rigid_ring.roads import build_road
+        from jaxtyre.constants import ms_to_kmh
+        from jaxtyre.scenario import Scenario, check_common
 
         v = float(self.vx)
         scn = Scenario(model=self.model, tyre=self.tyre, rig="fixed-axle", road=self.road,
-                       speed_kmh=v * 3.6, load=float(self.load), duration=float(self.duration),
+                       speed_kmh=ms_to_kmh(v), load=float(self.load), duration=float(self.duration),
                        params_file=self.params_file or None,
                        t_obstacle=None if self.t_obstacle < 0 else float(self.t_obstacle))
         check_common(scn, ("contact",))

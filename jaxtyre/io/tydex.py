@@ -64,11 +64,12 @@ from ._lines import NUMBER as _NUM
 from ._lines import fail as _fail
 from ._lines import number as _number_rule
 from ._lines import read_bytes
+from ..constants import KMH, ms_to_kmh
 from .results import atomic_write
 
 KEYWORDS = ("HEADER", "COMMENTS", "CONSTANTS", "MEASURCHANNELS", "MEASURDATA", "END")
 
-_KMH = 1 / 3.6
+_KMH = KMH  # m/s per km/h (1 / 3.6)
 #: unit -> factor to SI (exact spelling first; then the lower-case spelling where unambiguous)
 UNITS = {
     "s": 1.0, "sec": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0,
@@ -148,12 +149,12 @@ class TydexFile:
         if c is not None:
             if not isinstance(c[0], float) or not c[0] > 0:
                 raise _fail(self.path, c[2], f"CONSTANTS LONGVEL = {c[0]!r} must be a speed > 0")
-            return c[0] * 3.6
+            return ms_to_kmh(c[0])
         v = self.data.get("LONGVEL")
         if v is not None and np.all(np.isfinite(v)):
             m = float(np.mean(v))
             if m > 0 and float(np.max(v) - np.min(v)) <= 0.01 * m:
-                return m * 3.6
+                return ms_to_kmh(m)
         return None
 
     def _load(self):

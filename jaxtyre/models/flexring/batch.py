@@ -89,13 +89,21 @@ def stack_members(trees: Sequence[Any], share: bool = True):
     return treedef.unflatten(out), treedef.unflatten(axes)
 
 
+def varying_leaves(tree, axes) -> list:
+    """The leaves of `tree` (`stack_members`'s) whose axis in `axes` is 0: those that differ between members."""
+    flags = jax.tree_util.tree_leaves(axes, is_leaf=lambda a: a is None)
+    return [x for x, a in zip(jax.tree_util.tree_leaves(tree), flags) if a == 0]
+
+
 def split_run(sim, ts, road, axes, n: int, road_axes=None):
     """`(run, devices)`: `run(params, rig, q0, qd0) -> Trace`, the batch's simulations (`sim`,
     `make_flex_simulator`'s run, on the samples `ts`), vmapped over `axes` = (params, rig) and
     split over `devices_for(n)` (`jaxtyre.sharding`: a `Mesh` along the members; the leaves
     shared by every member replicated). With `road_axes` (the axes of `road`, the members'
-    roads stacked by `stack_members`) it is `run(params, rig, road, q0, qd0)`: each member on
-    its own road."""
+    roads stacked by `stack_members`) it is `run(params, rig, road_leaves, q0, qd0)`: each member
+    on its own road, `road_leaves` the list of `road`'s stacked leaves (`varying_leaves`); the
+    leaves every member's road shares (its grid) stay constants of the compiled run, as the
+    build's one road does."""
     from .model import make_run
 
     p_ax, r_ax = axes
@@ -105,8 +113,15 @@ def split_run(sim, ts, road, axes, n: int, road_axes=None):
         f = jax.vmap(lambda p, r, q0, qd0: one(p, r, road, q0, qd0)[0], in_axes=(p_ax, r_ax, 0, 0))
         axes = (p_ax, r_ax)
     else:
-        f = jax.vmap(lambda p, r, rd, q0, qd0: one(p, r, rd, q0, qd0)[0], in_axes=(p_ax, r_ax, road_axes, 0, 0))
-        axes = (p_ax, r_ax, road_axes)
+        leaves, treedef = jax.tree_util.tree_flatten(road)
+        flags = jax.tree_util.tree_leaves(road_axes, is_leaf=lambda a: a is None)
+
+        def member_road(varying):
+            it = iter(varying)
+            return treedef.unflatten([next(it) if a == 0 else x for x, a in zip(leaves, flags)])
+
+        f = jax.vmap(lambda p, r, rd, q0, qd0: one(p, r, member_road(rd), q0, qd0)[0], in_axes=(p_ax, r_ax, 0, 0, 0))
+        axes = (p_ax, r_ax, [0] * sum(a == 0 for a in flags))
     if len(devs) == 1:
         return jax.jit(f), devs
     split, same = mesh_shardings(devs, "member")
@@ -131,7 +146,7 @@ class FlexBatch:
     | `dt`, `steps` | s, the common step; steps per run |
     | `devices` | how many JAX devices the simulations are split over |
     | `run` | the compiled, vmapped simulations (`split_run`) |
-    | `road` | the members' roads, stacked (`roads`), or None: the build's road for every member |
+    | `road` | the leaves of the members' roads that differ between them, stacked (`roads`: `varying_leaves`), or None: the build's road for every member |
 
     With `pad`, `params`, `rig`, `start`, `converged` and `road` hold the padded batch (the last
     member repeated) and a call returns the `len(self)` members only.
@@ -249,7 +264,7 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
         road, road_ax, road_args = b.road, None, ()
     else:
         road, road_ax = stack_members(padded(_broadcast("roads", list(roads), n)))
-        road_args = (road,)
+        road_args = (varying_leaves(road, road_ax),)
     # the simulations at the build's step (the common one unless a member needs a shorter step or
     # `dt` says otherwise) compile on another thread while the members' starts are solved: XLA's
     # compiler and the Newton iterations keep two cores busy; compiling populates `run`'s cache
@@ -309,4 +324,4 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
                     for v, f_, th, inf, lim, o in zip(speeds, lds, ths, info, limits, own))
     steps = sim.steps_per_sample * (len(b.solver.ts) - 1)
     return FlexBatch(b, p_st, r_st, start, np.array(padded(conv)), (p_ax, r_ax), members, float(sim.dt), steps,
-                     len(devs), run, None if roads is None else road)
+                     len(devs), run, None if roads is None else road_args[0])

@@ -25,6 +25,7 @@ import jax
 import numpy as np
 
 from ... import road as roads
+from ...constants import kmh_to_ms
 from ...model import AbstractTyreModel, Built, check_distinct
 from ...road.drum import on_drum
 from ...road.envelope import EffectiveRoad
@@ -61,9 +62,9 @@ def check_free(names) -> tuple[str, ...]:
         if n == "mu":
             raise ValueError("--free mu: mu may not be fitted in log space from 0; fix it in --params")
         if n in BUILD_TIME_NAMES:
-            raise ValueError(f"--free {n}: the enveloping cams and the contact half length shape the effective "
-                             f"road, which is built once per test, so fitting {n} would change nothing; "
-                             f"set it in --params")
+            raise ValueError(f"--free {n}: not a fittable parameter of a test built with fixed cams: the enveloping "
+                             f"cams and the contact half length shape the effective road, which is built once per "
+                             f"test, so fitting {n} would change nothing; set it in --params")
     return check_distinct(names, "--free ")
 
 
@@ -171,7 +172,7 @@ class RigidRingModel(AbstractTyreModel):
         # the flat lead-in may be skipped for every speed of the range: a built-in obstacle is
         # passed at t_obstacle (the slowest speed reaches the busy road last: x_start = -V t_obs),
         # a road file starts at its first x (the fastest speed reaches it first)
-        v_quiet = scn.speed if builtin else lo_hi[1] / 3.6
+        v_quiet = scn.speed if builtin else kmh_to_ms(lo_hi[1])
         t_start = quiet_until(eff, x_start, v_quiet, scn.duration)
         if scn.drive_time is not None:  # the drive's step ends the quiet lead-in too
             t_start = min(t_start, max(scn.drive_time - QUIET_MARGIN, 0.0))

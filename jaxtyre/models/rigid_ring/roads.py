@@ -9,6 +9,7 @@ from typing import Optional
 import numpy as np
 
 from ... import road as roads
+from ...constants import kmh_to_ms, ms_to_kmh
 from ...io.crg import read_crg
 from ...io.rdf import read_rdf
 from ...road.drum import check_radius, on_drum
@@ -24,11 +25,11 @@ def speed_range(scn: Scenario, p: TyreParams, profile_end: Optional[float] = Non
     file's end, given as `profile_end` with the wheel's `x_start`)."""
     lo, hi = scn.speed_range_kmh
     if profile_end is not None:
-        fits = 3.6 * (profile_end - x_start) / scn.duration
+        fits = ms_to_kmh(profile_end - x_start) / scn.duration
     else:
         t_obs = scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle
         reach = float(p.a_e) + float(p.l_s) + 0.05
-        fits = 3.6 * (MAX_ROAD_SAMPLES * roads.DEFAULT_DX / 2.0 - reach) / max(t_obs, scn.duration - t_obs, 1e-12)
+        fits = ms_to_kmh(MAX_ROAD_SAMPLES * roads.DEFAULT_DX / 2.0 - reach) / max(t_obs, scn.duration - t_obs, 1e-12)
     if hi > fits:
         if scn.max_speed_kmh is not None:
             raise ValueError(f"max_speed_kmh = {scn.max_speed_kmh:g} km/h over duration {scn.duration:g} s needs more "
@@ -47,7 +48,7 @@ def road_margin(scn: Scenario, p: TyreParams) -> Optional[float]:
     t_obs = scn.duration / 2 if scn.t_obstacle is None else scn.t_obstacle
     reach = float(p.a_e) + float(p.l_s) + 0.05
     travel = max(scn.speed * max(t_obs, scn.duration - t_obs),
-                 speed_range(scn, p)[1] / 3.6 * max(t_obs, scn.duration - t_obs))
+                 kmh_to_ms(speed_range(scn, p)[1]) * max(t_obs, scn.duration - t_obs))
     return travel + reach
 
 
@@ -99,7 +100,7 @@ def build_road(scn: Scenario, p: TyreParams, margin: Optional[float] = None):
                 profile = read_crg(scn.road, 0.0 if scn.crg_v is None else scn.crg_v)
             elif ext == ".rdf":  # a PLANK or FLAT road is built as long as the fastest speed of the range needs
 
-                profile = read_rdf(scn.road, scn.speed_range_kmh[1] / 3.6 * scn.duration
+                profile = read_rdf(scn.road, kmh_to_ms(scn.speed_range_kmh[1]) * scn.duration
                                    + float(p.a_e) + float(p.l_s) + 0.05)
             else:
                 profile = roads.from_csv(scn.road)
