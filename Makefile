@@ -41,7 +41,7 @@ demo: install
 	@echo "wrote out/demo/fitted.toml, history.csv, summary.json, fit.png"
 
 test: install
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadscope
 
 bench: install
 	$(BIN)/python benchmarks/run.py

@@ -334,15 +334,16 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bounds", default=None, help="TOML file: name = [lower, upper]")
     p.add_argument("--population", type=int, default=256)
     p.add_argument("--generations", type=int, default=40)
-    p.add_argument("--refine", default="adam",
+    p.add_argument("--refine", default="lm",
                    help="the refinement after the search: lm (Levenberg-Marquardt on the residuals, optimistix), "
-                        "adam (optax) or none (default adam)")
+                        "adam (optax) or none (default lm)")
     p.add_argument("--refine-steps", type=int, default=100, help="at most this many refinement steps (0: none)")
     p.add_argument("--refine-patience", type=int, default=10,
-                   help="stop the refinement after this many steps in which the best smooth loss fell by "
-                        "less than 0.1 %% (0: run every step; default 10)")
+                   help="adam: stop the refinement after this many steps in which the best smooth loss fell by "
+                        "less than 0.1 %% (0: run every step; default 10); lm stops on its own tolerances")
     p.add_argument("--refine-starts", type=int, default=4,
-                   help="refinement starts: the search's best and this many - 1 draws near it, in one vmapped call")
+                   help="adam's refinement starts: the search's best and this many - 1 draws near it, in one "
+                        "vmapped call (lm starts from the search's best)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--design", type=int, default=None,
                    help="generations of a Latin-hypercube start over the free geometry ratios' bounds before "
@@ -359,7 +360,7 @@ def _add_fit_args(p: argparse.ArgumentParser) -> None:
                         "second); the start, the result, the refinement and every report stay float64")
     p.add_argument("--algorithm", default="cma-es", help="cma-es or ga")
     p.add_argument("--loss", default="both", help="peaks, trace or both")
-    p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate in normalised log space")
+    p.add_argument("--lr", type=float, default=3e-3, help="--refine adam: the learning rate in normalised log space")
     p.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.npz")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--cpu-devices", type=_cpu_devices, default="auto",

@@ -1,13 +1,15 @@
 """`jaxtyre fit` as a function: measured tests in, fitted parameters and a report out.
 
 Builds one `identify.Test` per measured file (its scenario from the common options
-and its own `@key=value` options), runs the population search and the gradient
-refinement, and evaluates the result exactly. No file is written here.
+and its own `@key=value` options), runs the population search and the refinement
+(Levenberg-Marquardt or Adam), evaluates the result exactly and estimates its uncertainty
+(`jaxtyre.uncertainty`: the residual Jacobian at the result). No file is written here.
 
 Compiled once each: the population evaluator (which also returns every member's
 forces, so the start's loss and the report's traces need no compile of their own),
-evosax's `ask` and `tell`, and the refinement's step (smooth value, forward-mode
-gradient and exact loss from one simulation).
+evosax's `ask` and `tell`, the refinement (Adam's step: smooth value, forward-mode
+gradient and exact loss from one simulation; or the whole Levenberg-Marquardt solve) and
+the residual Jacobian; the last two compile while the search runs.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ class FitOptions:
     population: int = 256
     generations: int = 40
     refine_steps: int = 100  # at most this many refinement steps (0: no refinement)
-    refine: str = "adam"  # "lm" (Levenberg-Marquardt), "adam" or "none" (`identify.REFINERS`)
+    refine: str = "lm"  # "lm" (Levenberg-Marquardt), "adam" or "none" (`identify.REFINERS`; docs/identification.md)
     seed: int = 0
     algorithm: str = "cma-es"
     loss: str = "both"
@@ -328,7 +330,7 @@ def _search_refine_report(tests, opts, t0, t_setup, space, base, free, evaluate,
         u_best, loss_best, forces_best = u0, loss_initial, forces_initial
     refined = None
     if method == "lm":
-        refined = refine_lm(step.result(), evaluate_one, u_best, log=lm.log)
+        refined = refine_lm(step.result(), evaluate_one, u_best)
     elif method == "adam":
         _positive_int("refine-patience", opts.refine_patience, 0)
         # the best member and the next best distinct draws are the starts (one vmapped call)
@@ -484,7 +486,7 @@ class FitResult:
 
 
 def fit(b, measurements, free=None, population: int = 64, generations: int = 20, refine_steps: int = 50,
-        seed: int = 0, *, refine: str = "adam", loss: str = "both", bounds: Optional[dict] = None,
+        seed: int = 0, *, refine: str = "lm", loss: str = "both", bounds: Optional[dict] = None,
         algorithm: str = "cma-es",
         lr: float = 3e-3, refine_patience: int = 10, checkpoint: Optional[str] = None, resume: bool = False,
         progress: bool = False, design: Optional[int] = None, restart_after: int = 0, std0: float = 0.05,

@@ -1,4 +1,5 @@
-r"""Identification: population search (evosax) over log-parameters, then gradient refinement (optax).
+r"""Identification: population search (evosax) over log-parameters, then a local refinement
+(Levenberg-Marquardt, optimistix; or Adam, optax).
 
 **Search space.** The free parameters $\theta_j$ are searched in normalised log
 coordinates $u_j \in [0, 1]$, $\ln\theta_j = \ln l_j + u_j(\ln h_j - \ln l_j)$, with bounds
@@ -23,9 +24,11 @@ sharded over `jax.devices()` along the population axis (a `Mesh` with axis `"pop
 A member whose simulation fails or gives a non-finite loss scores `PENALTY`
 (large and finite, so the search statistics stay finite).
 
-**Refinement.** Adam (optax) on the smooth loss from the `n_starts` best members,
-all starts in one `vmap`-ed value-and-gradient call per step; the result is the
-start with the lowest *exact* loss, kept only if it beats the search's best.
+**Refinement.** Levenberg-Marquardt (`lm_solve`, `refine_lm`: optimistix, the default) on
+the smooth loss written as a residual vector (`make_residuals`), from the search's best, in
+$z = \operatorname{logit} u$; or Adam (`refine`: optax) on the smooth loss from the
+`n_starts` best members, all starts in one `vmap`-ed value-and-gradient call per step. Either
+result is kept only if its *exact* loss beats the search's best.
 
 **Reproducibility.** Every random draw comes from `jax.random.fold_in(key, generation)`;
 after each generation the search state is written atomically to a checkpoint, and
@@ -912,21 +915,12 @@ def lm_solve(residuals: Callable, steps: int, rtol: float = LM_RTOL, atol: float
     scaled residuals.
     `smooth0`, `smooth`: the sum of squared residuals (the smooth loss) at the start and at
     the result; `converged`: optimistix stopped on its tolerances (`rtol`, `atol`), not on
-    `steps`. The returned function's `log` list receives `(step, scaled loss of the last
-    accepted iterate)` from every step as it runs (a host callback of optimistix's `verbose`;
-    `refine_lm` turns it into the history).
+    `steps`. No host callback reports the steps as they run (optimistix's `verbose` could): a
+    program with one is never held by the persistent compilation cache.
     """
     import optimistix as optx
 
-    log = []
-
-    def record(k, loss):
-        log.append((int(k), float(loss)))
-
-    def verbose(**kw):  # optimistix hands each step's numbers here, traced
-        jax.debug.callback(record, kw["num_steps"][1], kw["loss_last_accepted_step"][1])
-
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol, verbose=verbose)
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
     def fn(z, scale):
         r, ok = residuals(jax.nn.sigmoid(z))
@@ -941,29 +935,18 @@ def lm_solve(residuals: Callable, steps: int, rtol: float = LM_RTOL, atol: float
         return (jax.nn.sigmoid(sol.value), smooth0, smooth, sol.stats["num_steps"],
                 sol.result == optx.RESULTS.successful)
 
-    out = jax.jit(run)
-    out.log = log
-    return out
+    return jax.jit(run)
 
 
-def refine_lm(solve: Callable, exact_one: Callable, u0, log: Optional[list] = None) -> RefineResult:
+def refine_lm(solve: Callable, exact_one: Callable, u0) -> RefineResult:
     """Levenberg-Marquardt from `u0` (`solve`: `lm_solve(...)`, compiled or not); the result's
     exact loss and forces from `exact_one(u) -> (loss, forces)` (the fit's float64 evaluator).
-    History: the smooth loss of the last accepted iterate at every step (from `log`, the
-    `lm_solve(...).log` list; without it the start and the end only)."""
-    log = getattr(solve, "log", None) if log is None else log
-    if log is not None:
-        log.clear()
+    History: the smooth loss at step 0 and at the last step."""
     u, smooth0, smooth, n, converged = solve(jnp.asarray(u0, dtype=float))
     u = np.asarray(u)
-    smooth0, n = float(smooth0), int(n)
+    n = int(n)
     exact, forces = exact_one(u)
-    steps = {0: smooth0}
-    for k, scaled in sorted(log or ()):
-        if k >= 1:  # optimistix's loss is half the sum of squares of the residuals scaled to 1 at the start
-            steps[k] = 2.0 * scaled * smooth0
-    steps[n] = float(smooth)
-    history = [[k, v] for k, v in sorted(steps.items())]
+    history = [[0, float(smooth0)], [n, float(smooth)]] if n > 0 else [[0, float(smooth0)]]
     return RefineResult(u, float(exact), history, n + 3, forces, n if bool(converged) else None)
 
 

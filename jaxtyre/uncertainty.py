@@ -133,8 +133,9 @@ def _term(name: str, c: float, first: bool, linear: bool) -> str:
 
 
 def _combination(coefs: dict, linear: dict) -> str:
-    """`coefs` {name: coefficient} as text, the largest coefficient first."""
-    items = sorted(coefs.items(), key=lambda kv: -abs(kv[1]))
+    """`coefs` {name: coefficient} as text, in the parameters' order (never by magnitude: near ties
+    would flip with rounding)."""
+    items = list(coefs.items())
     return "".join(_term(n, c, i == 0, linear[n]) for i, (n, c) in enumerate(items))
 
 
@@ -148,8 +149,7 @@ def free_direction(v, names, linear, std, undetermined: bool, lead: float = LEAD
     """One free direction `v` (a right singular vector over `names`) as words and numbers."""
     linear = dict(zip(names, linear))
     w = _unit_lead(np.asarray(v, float))
-    order = np.argsort(-np.abs(w), kind="stable")
-    lead_idx = [int(j) for j in order if abs(w[j]) >= lead]
+    lead_idx = [j for j in range(w.size) if abs(w[j]) >= lead]  # in the parameters' order
     coefs = {names[j]: float(w[j]) for j in lead_idx}
     std_text = "" if std is None else f"{std:.2g}"
     if len(lead_idx) == 1:

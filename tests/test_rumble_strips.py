@@ -240,7 +240,8 @@ def test_band_pass_sections_are_scipys_butterworth():
                      signal.butter(2, R.BAND_HZ[1], "lowpass", fs=FS, output="sos")])
     assert np.max(np.abs(sos - ref)) < 1e-14
     for kind, f_c in (("highpass", 3.0), ("lowpass", 700.0)):  # features.butter2 is scipy's second-order butter
-        assert np.max(np.abs(features.butter2(kind, f_c, FS) - signal.butter(2, f_c, kind, fs=FS, output="sos")[0])) < 1e-14
+        ref_1 = signal.butter(2, f_c, kind, fs=FS, output="sos")[0]
+        assert np.max(np.abs(features.butter2(kind, f_c, FS) - ref_1)) < 1e-14
     # the 0.5 Hz section's poles sit 1e-3 from z = 1: its steady state is ill-conditioned (1 + a1 ~ 1e-3)
     assert np.max(np.abs(features.sosfilt_zi(sos) - signal.sosfilt_zi(ref))) < 1e-9
     # the prewarped bilinear Butterworth pair, closed form: |H|^2 = 1 / (1 + (T_lo/T)^4) / (1 + (T/T_hi)^4),
@@ -357,7 +358,8 @@ def test_flexring_body_bounce_matches_the_two_dof_closed_form(study):
     dt = study[1]["flexring"]["dt"]  # the library's stable step for this ring (`static_and_step`)
     duration = 1.6
     shape = static_solve(pf, flat_road(), load, spin=V / float(pf.r_belt))[0]
-    fb = R.flex_batch([pf], [rig], [ContactRoad(-1.0, 0.01, jnp.zeros(400))], [shape], duration, FS, dt)
+    flat = ContactRoad(-1.0, 0.01, jnp.zeros(400))
+    fb = R.flex_batch(R.flex_build(pf, duration, FS), [pf], [rig], [flat], [shape], dt)
     fb = dataclasses.replace(fb, start=FlexStart(fb.start.q0, fb.start.qd0.at[:, BODY_Z].set(0.2)))  # kicked up
     tr = fb()
     assert len(fb) == 1 and bool(tr.ok[0])

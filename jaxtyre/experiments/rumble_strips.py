@@ -371,7 +371,8 @@ def variations() -> dict:
                        "k_susp and c_susp kept"),
         "k_susp": (wheel_rate_for(1.2, _m_s), wheel_rate_for(1.5, _m_s), "N/m",
                    "the wheel rates of ride frequencies 1.2 and 1.5 Hz (nominal masses); c_susp kept"),
-        "c_susp": (damper_from_ratio(0.25, NOMINAL_CORNER.k_susp, _m_s), damper_from_ratio(0.35, NOMINAL_CORNER.k_susp, _m_s),
+        "c_susp": (damper_from_ratio(0.25, NOMINAL_CORNER.k_susp, _m_s),
+                   damper_from_ratio(0.35, NOMINAL_CORNER.k_susp, _m_s),
                    "N s/m", "damping ratios 0.25 and 0.35 on the nominal spring and sprung mass"),
         "period": (0.275, 0.335, "m",
                    "groove period (not in the seed): FHWA 12 in (305 mm) +-10 %, i.e. 275-335 mm, "
@@ -770,18 +771,23 @@ def cut_block_roads(road, n_grooves: Sequence[int], period: float) -> list:
     return out
 
 
-def flex_batch(rings, rigs, roads, shapes, duration: float, sample_rate: float, dt: float):
-    """The flexible ring's members as one `FlexBatch` (`models.flexring.batch.build_batch`) of a build of
-    `duration` (the van's ring on a flat road at the common step `dt`, `jaxtyre.build`): each member's ring,
-    quarter car (`FlexRig`), road (`ContactRoad`, one grid) and static shape (`static_solve` at rim position
-    0 on a flat road, moved to its start); every parameter leaf stacked, the members padded to a multiple
-    of the device count."""
+def flex_build(pf, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE):
+    """The flexible ring's build (`jaxtyre.build`) that a batch of `duration` runs on: the van's ring `pf`
+    (its segments and blocks) at rest on a flat road. The batch takes from it only its solver's statics
+    (the output grid, the simulator); every member brings its ring, rig, road and start (`flex_batch`).
+    Its flat road serves the members' static solves too: one compilation for all (on any flat grid the
+    static shape is the same, bit for bit)."""
+    return build(Scenario(model="flexring", tyre=TYRE, road="flat", speed_kmh=0.0, load=CORNER_MASS * G,
+                          duration=duration, sample_rate=sample_rate, segments=pf.n_seg, blocks=pf.n_blocks))
+
+
+def flex_batch(b, rings, rigs, roads, shapes, dt: float):
+    """The flexible ring's members as one `FlexBatch` (`models.flexring.batch.build_batch`) of the build `b`
+    (`flex_build`) at the common step `dt`: each member's ring, quarter car (`FlexRig`, `flex_rig`), road
+    (`ContactRoad`, one grid) and static shape (`static_solve` at rim position 0 on a flat road, moved to
+    its start); every parameter leaf stacked, the members padded to a multiple of the device count."""
     from ..models.flexring.batch import build_batch
 
-    pf = rings[0]
-    b = build(Scenario(model="flexring", tyre=TYRE, road="flat", speed_kmh=ms_to_kmh(float(rigs[0].speed)),
-                       load=float(rigs[0].load), duration=duration, sample_rate=sample_rate,
-                       segments=pf.n_seg, blocks=pf.n_blocks))
     return build_batch(b, params=list(rings), rigs=list(rigs), roads=list(roads), shapes=list(shapes), dt=dt,
                        pad=True, shared_params=False)
 
@@ -794,13 +800,12 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
     The windows are `crossing`'s with the RRT10 tyre's `a_half` (the flexible ring is calibrated to that
     contact length), so both models are evaluated over the same time. `dt` default: the smallest of the
     sets' stable steps (`static_and_step` on a flat road, `stable_step`) x `dt_factor` (rounded to divide
-    the output interval).
+    the output interval). One build per seed duration (`flex_build`).
     """
     from ..models.flexring.integrator import stable_step
     from ..models.flexring.params import block_pitch
     from ..models.flexring.scenario import contact_road
     from ..models.flexring.static import static_and_step, static_solve
-    from ..models.flexring.tyres import flat_road
 
     p, _ = van_tyre()
     a_half = float(p.a_half)
@@ -810,6 +815,10 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
     dx = DEFAULT_DX
     pitch = float(block_pitch(base))
     t0 = time.perf_counter()
+    builds = {T: flex_build(base, float(T), float(sample_rate)) for T in sorted({c.duration for c in cases})}
+    flat = next(iter(builds.values())).road  # the static solves' flat road
+    t_build = time.perf_counter() - t0
+    t0 = time.perf_counter()
     corners = [a.corner() for a in sets]
     # the static loads (the rim carries the unsprung mass less the belt, the belt's weight is on its own nodes)
     loads = [float(flex_rig(base, q, 0.0, 0.0).load) for q in corners]
@@ -818,7 +827,7 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
         for si, a in enumerate(sets):
             key = (a.k_contact_factor, round(loads[si], 9))
             if key not in steps:
-                limit_ = static_and_step(rings[si], flat_road(), loads[si], 0.0, 0.0)[2]
+                limit_ = static_and_step(rings[si], flat, loads[si], 0.0, 0.0)[2]
                 steps[key] = (stable_step(limit_, sample_rate), limit_)
         limit = min(v[1] for v in steps.values())
         dt_max = min(v[0] for v in steps.values()) * dt_factor
@@ -833,7 +842,7 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
             cr = crossing(c, a.period, a_half)
             key = (a.k_contact_factor, round(loads[si], 9), c.speed_kmh)
             if key not in shapes:
-                shapes[key] = static_solve(rings[si], flat_road(), loads[si], x_r=0.0,
+                shapes[key] = static_solve(rings[si], flat, loads[si], x_r=0.0,
                                            spin=c.speed / float(rings[si].r_belt))[0]
             members.append((si, ci, cr, key))
     t_static = time.perf_counter() - t0 - t_step
@@ -857,16 +866,15 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
     lift = np.full((S, C), np.nan)
     ok_all = np.zeros((S, C), dtype=bool)
     az_out, azb_out, t_out = {}, {}, {}
-    build_s = compile_s = run_s = metrics_s = 0.0
+    build_s, compile_s, run_s, metrics_s = t_build, 0.0, 0.0, 0.0
     dt_used, devices = None, 1
-    for T in sorted({c.duration for c in cases}):
+    for T, b in builds.items():
         t1 = time.perf_counter()
         ms = [m for m, (_, ci, _, _) in enumerate(members) if cases[ci].duration == T]
-        fb = flex_batch([rings[members[m][0]] for m in ms],
+        fb = flex_batch(b, [rings[members[m][0]] for m in ms],
                         [flex_rig(base, corners[members[m][0]], cases[members[m][1]].speed, members[m][2].x_start)
                          for m in ms],
-                        [roads[m] for m in ms], [shapes[members[m][3]] for m in ms], float(T), float(sample_rate),
-                        float(dt_max))
+                        [roads[m] for m in ms], [shapes[members[m][3]] for m in ms], float(dt_max))
         dt_used, devices = fb.dt, fb.devices
         t2 = time.perf_counter()
         fb.run.lower(fb.params, fb.rig, fb.road, fb.start.q0, fb.start.qd0).compile()  # fills run's cache
@@ -1229,9 +1237,10 @@ def write_results(out_dir: str, res: dict, uncertainty: bool, time_scale: float 
                                "groove]: without the entry transient and the exit"},
         "durations_s": {"10-30 km/h": 3.0, "30-50 km/h": 2.0, "50-70 km/h": 1.5, ">70 km/h": 1.2,
                         "time_scale": time_scale},
-        "batching": {"rrt10": {"method": "one vmapped solve over (assumption set x case) of RigidRingModel.build_alike's "
-                                         "shared solver (model.stacked_solve) on rigs.QuarterCar; road, start, quarter "
-                                         "car and tyre per member; common duration, each case over its own window",
+        "batching": {"rrt10": {"method": "one vmapped solve over (assumption set x case) of RigidRingModel."
+                                         "build_alike's shared solver (model.stacked_solve) on rigs.QuarterCar; road, "
+                                         "start, quarter car and tyre per member; common duration, each case over its "
+                                         "own window",
                                "members": rr["members"], "assumption_sets": len(rr["sets"]),
                                "envelopes": rr["n_envelopes"], "road_tables": list(rr["road_tables"]),
                                "devices": rr["devices"], "all_ok": bool(rr["ok"].all())}},

@@ -52,7 +52,8 @@ def quarter_car_spec(p, qc, speed: float) -> tuple[RigSpec, float]:
     m_rim = float(qc.m_unsprung) - p.belt_mass
     if m_rim <= 0:
         raise ValueError(f"m_unsprung = {float(qc.m_unsprung):g} kg must exceed the belt mass ({p.belt_mass:g} kg)")
-    return RigSpec(True, speed, m_rim, float(qc.m_body), float(qc.k_susp), float(qc.c_susp)), (m_rim + float(qc.m_body)) * G
+    spec = RigSpec(True, speed, m_rim, float(qc.m_body), float(qc.k_susp), float(qc.c_susp))
+    return spec, (m_rim + float(qc.m_body)) * G
 
 
 def build_flex(scn: Scenario):

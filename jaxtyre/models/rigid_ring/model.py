@@ -235,6 +235,9 @@ class RigidRingModel(AbstractTyreModel):
                    and dataclasses.replace(b.scenario, speed_kmh=0.0, load=0.0, max_speed_kmh=None)
                    == dataclasses.replace(b0.scenario, speed_kmh=0.0, load=0.0, max_speed_kmh=None) for b in bs)
         if not same:
+            if spec is not None or t_start is not None:
+                raise ValueError("build_alike: spec / t_start need builds that can share one solver (one road grid, "
+                                 "the same scenario but for speed and load)")
             return bs
         spec = b0.solver.spec if spec is None else spec
         start_at = t_start
