@@ -62,14 +62,16 @@ def _scales(tg: Target):
     return jnp.concatenate([s, s])
 
 
-def peak_term(tg: Target, fx, fz, smooth_tau: float | None = None):
+def _features_both(tg: Target, fx, fz, smooth_tau: float | None):
+    """`(v_s, t_s, v_m, t_m)`: the simulated and the measured peak features and their times."""
     if smooth_tau is None:
-        v_s, t_s = exact_features(tg.t, fx, fz, tg.windows)
-        v_m, t_m = exact_features(tg.t, tg.fx, tg.fz, tg.windows)
-    else:
-        # one temperature per channel: tau is relative to the channel's range
-        v_s, t_s = _smooth_by_channel(tg, fx, fz, smooth_tau)
-        v_m, t_m = _smooth_by_channel(tg, tg.fx, tg.fz, smooth_tau)
+        return (*exact_features(tg.t, fx, fz, tg.windows), *exact_features(tg.t, tg.fx, tg.fz, tg.windows))
+    # one temperature per channel: tau is relative to the channel's range
+    return (*_smooth_by_channel(tg, fx, fz, smooth_tau), *_smooth_by_channel(tg, tg.fx, tg.fz, smooth_tau))
+
+
+def peak_term(tg: Target, fx, fz, smooth_tau: float | None = None):
+    v_s, t_s, v_m, t_m = _features_both(tg, fx, fz, smooth_tau)
     dv = (v_s - v_m) / _scales(tg)
     dt = (t_s - t_m) / tg.t_imp
     return jnp.mean(dv**2) + TIME_WEIGHT * jnp.mean(dt**2)
@@ -113,12 +115,7 @@ def residuals(tg: Target, fx, fz, kind: str = "both", smooth_tau: float | None =
         raise ValueError(f"--loss {kind!r} is unknown: choose one of {', '.join(LOSS_KINDS)}")
     parts = []
     if kind in ("peaks", "both"):
-        if smooth_tau is None:
-            v_s, t_s = exact_features(tg.t, fx, fz, tg.windows)
-            v_m, t_m = exact_features(tg.t, tg.fx, tg.fz, tg.windows)
-        else:
-            v_s, t_s = _smooth_by_channel(tg, fx, fz, smooth_tau)
-            v_m, t_m = _smooth_by_channel(tg, tg.fx, tg.fz, smooth_tau)
+        v_s, t_s, v_m, t_m = _features_both(tg, fx, fz, smooth_tau)
         n = v_s.shape[0]
         parts += [(v_s - v_m) / _scales(tg) / np.sqrt(n), np.sqrt(TIME_WEIGHT / n) * (t_s - t_m) / tg.t_imp]
     if kind in ("trace", "both"):
