@@ -290,8 +290,15 @@ def stacked_solve(builts, mode: str = "reverse"):
     (what their solves read, `solve_inputs`) stacked; `solve_stacked(builts, params)` is
     `solve(leaves, params)`."""
     builts, one = _stackable(builts, mode)
-    leaves = [jnp.stack([jnp.asarray(x) for x in xs]) for xs in zip(*(jax.tree_util.tree_leaves(b) for b in builts))]
+    leaves = [_stack(xs) for xs in zip(*(jax.tree_util.tree_leaves(b) for b in builts))]
     return jax.vmap(one), leaves
+
+
+def _stack(xs):
+    """One leaf of every build stacked on a new leading axis (NumPy arrays on the host first: one copy)."""
+    if all(isinstance(x, np.ndarray) for x in xs):
+        return jnp.asarray(np.stack(xs))
+    return jnp.stack([jnp.asarray(x) for x in xs])
 
 
 def _stackable(builts, mode: str):

@@ -359,7 +359,7 @@ def test_flexring_body_bounce_matches_the_two_dof_closed_form(study):
     duration = 1.6
     shape = static_solve(pf, flat_road(), load, spin=V / float(pf.r_belt))[0]
     flat = ContactRoad(-1.0, 0.01, jnp.zeros(400))
-    fb = R.flex_batch(R.flex_build(pf, duration, FS), [pf], [rig], [flat], [shape], dt)
+    fb = R.flex_batch(R.flex_build(duration, FS, FLEX_SEG), [pf], [rig], [flat], [shape], dt)
     fb = dataclasses.replace(fb, start=FlexStart(fb.start.q0, fb.start.qd0.at[:, BODY_Z].set(0.2)))  # kicked up
     tr = fb()
     assert len(fb) == 1 and bool(tr.ok[0])

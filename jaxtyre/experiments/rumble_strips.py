@@ -771,14 +771,16 @@ def cut_block_roads(road, n_grooves: Sequence[int], period: float) -> list:
     return out
 
 
-def flex_build(pf, duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE):
-    """The flexible ring's build (`jaxtyre.build`) that a batch of `duration` runs on: the van's ring `pf`
-    (its segments and blocks) at rest on a flat road. The batch takes from it only its solver's statics
+@functools.lru_cache(maxsize=16)
+def flex_build(duration: float, sample_rate: float = DEFAULT_SAMPLE_RATE, n_seg: int = FLEX_SEGMENTS,
+               n_blocks: int = FLEX_BLOCKS):
+    """The flexible ring's build (`jaxtyre.build`) that a batch of `duration` runs on: the van's ring
+    (`flex_van(n_seg, n_blocks)`) at rest on a flat road. The batch takes from it only its solver's statics
     (the output grid, the simulator); every member brings its ring, rig, road and start (`flex_batch`).
     Its flat road serves the members' static solves too: one compilation for all (on any flat grid the
     static shape is the same, bit for bit)."""
     return build(Scenario(model="flexring", tyre=TYRE, road="flat", speed_kmh=0.0, load=CORNER_MASS * G,
-                          duration=duration, sample_rate=sample_rate, segments=pf.n_seg, blocks=pf.n_blocks))
+                          duration=duration, sample_rate=sample_rate, segments=n_seg, blocks=n_blocks))
 
 
 def flex_batch(b, rings, rigs, roads, shapes, dt: float):
@@ -815,7 +817,7 @@ def simulate_flex_sets(sets: Sequence[Assumptions], cases: Sequence[Case] = CASE
     dx = DEFAULT_DX
     pitch = float(block_pitch(base))
     t0 = time.perf_counter()
-    builds = {T: flex_build(base, float(T), float(sample_rate)) for T in sorted({c.duration for c in cases})}
+    builds = {T: flex_build(float(T), float(sample_rate), n_seg, n_blocks) for T in sorted({c.duration for c in cases})}
     flat = next(iter(builds.values())).road  # the static solves' flat road
     t_build = time.perf_counter() - t0
     t0 = time.perf_counter()

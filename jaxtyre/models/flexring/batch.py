@@ -315,8 +315,9 @@ def build_batch(b, *, params=None, speeds_kmh=None, loads=None, thetas=None,
         if compiling is not None:
             compiling.result()  # raises what compiling raised
         sim, run = b.solver.run, guess
-    else:  # a shorter step than the build's (the compilation above is not used)
-        sim = make_flex_simulator(b.params, b.rig, scn.duration, scn.sample_rate, dt, return_states=True)
+    else:  # another step than the build's (the compilation above is not used); the batch's own simulator
+        # returns no states (`split_run` drops them; sampling them took a tenth of the run)
+        sim = make_flex_simulator(b.params, b.rig, scn.duration, scn.sample_rate, dt)
         run, devs = split_run(sim, b.solver.ts, road, (p_ax, r_ax), n_run, road_ax)
     start = FlexStart(q0, qd0)
     members = tuple({"speed_kmh": v, "load_N": f_, "theta_rad": th, "deflection_m": inf["deflection_m"],
